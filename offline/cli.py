@@ -1,0 +1,74 @@
+"""``python -m offline``: solve one object, build table sets, list, activate, report."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+
+from service.core.answer import grasp_answers
+from service.core.hand_model import available_hands, load_hand
+from service.core.quality import QualityParams
+from service.core.search import optimal_configurations
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
+
+
+def _cmd_solve(args: argparse.Namespace) -> int:
+    model = load_hand(args.hand)
+    result = optimal_configurations(model, [args.height], [args.width], QualityParams())
+    answer = grasp_answers(model, result.configurations, method="optimal")[0]
+    answer["search"] = {
+        "evaluations": int(result.evaluations[0]),
+        "final_step": float(result.final_step[0]),
+    }
+    if args.plot:
+        from offline.plot import plot_grasp
+
+        plot_grasp(model, result.configurations, args.plot)
+    if args.json:
+        print(json.dumps(answer, indent=2))
+    else:
+        q = answer["quality"]
+        print(
+            f"{args.hand} height={args.height} m width={args.width} m: Q={q['q']:.4g} "
+            f"(hand {q['hand']:.3g}, fingertips {q['fingertips']:.3g}, height {q['height']:.3g}),"
+            f" allowed height {answer['allowed_height']:.4f} m, valid={answer['valid']}"
+        )
+    if not answer["valid"]:
+        print(
+            f"ungraspable: no configuration found with every joint within its range and "
+            f"{args.height} m of free height for width {args.width} m "
+            f"(best: {answer['status']}, within_limits={answer['within_limits']}, "
+            f"allowed height {answer['allowed_height']:.4f} m)",
+            file=sys.stderr,
+        )
+        return 3
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m offline", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    solve = sub.add_parser("solve", help="optimal grasp of one object (steps i-viii)")
+    solve.add_argument("--height", type=_positive, required=True, help="object height, m")
+    solve.add_argument("--width", type=_positive, required=True, help="object width, m")
+    solve.add_argument("--hand", default="allegro_right", choices=available_hands())
+    solve.add_argument("--json", action="store_true", help="print the /grasp-shaped answer")
+    solve.add_argument("--plot", metavar="FILE.png", help="draw hand and object (paper Fig. 10)")
+    solve.set_defaults(func=_cmd_solve)
+    from offline.cli_tables import add_table_commands
+
+    add_table_commands(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args.func(args))

@@ -1,0 +1,159 @@
+"""Compiled steps (i) and (viii): the initial P_T-C and the greedy search over its neighbourhood."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from service.core.ik import ROW
+from service.core.steps import solve_one
+from service.core.structure import FloatArray, HandArrays
+
+# Probe lattice around step (i)'s point before climbing: offsets of ±2 cells of PROBE_CELL in
+# x, y and z. Q is a product of 25 factors with exponential tails, so greedy ascent from one
+# point often ends on a poor local maximum; 2 cm cells span the Allegro's reach in 5 cells.
+PROBE_CELL = 0.02
+PROBE_HALF = 2
+
+
+@njit(cache=True)
+def initial_reference(hand: HandArrays, width: float, out: FloatArray) -> None:
+    """Step (i): P_T-C where two circles orthogonal to the grasp plane meet.
+
+    Circles in O's x-z plane centred on the fingertip centres P_M-S and P_T-S, with radii
+    interpolated between the hand's extreme distances in proportion to D_TS-MS / D_TS-MS max.
+    When they do not meet, the point between them on the grasp plane is used.
+    """
+    r = hand.constants[0]
+    c = 0.5 * width + r  # P_M-S at x = +c, P_T-S at x = -c
+    d_ms_min, d_ms_max, d_ts_min, d_ts_max, d_tm_max = hand.step_i
+    ratio = 2.0 * c / d_tm_max
+    r1 = d_ms_min + (d_ms_max - d_ms_min) * ratio
+    r2 = d_ts_min + (d_ts_max - d_ts_min) * ratio
+    x = (r2 * r2 - r1 * r1) / (4.0 * c)
+    z2 = r1 * r1 - (x - c) ** 2
+    out[0] = x
+    out[1] = 0.0
+    out[2] = math.sqrt(z2) if z2 > 0.0 else 0.0
+
+
+@njit(cache=True)
+def search_one(
+    height: float,
+    width: float,
+    start: FloatArray,
+    hand: HandArrays,
+    decay: FloatArray,
+    first_step: float,
+    last_step: float,
+    max_evals: int,
+    probe: bool,
+    out: FloatArray,
+    scratch: FloatArray,
+    rot: FloatArray,
+    pos: FloatArray,
+    work: FloatArray,
+) -> tuple[int, float]:
+    """Step (viii): greedy ascent of Q over P_T-C from ``start`` (3,).
+
+    With ``probe`` it first solves a lattice of points around the start and climbs from the
+    best of them. Each iteration solves the six neighbours at ±step along x, y and z and
+    moves to the best one if it improves Q; otherwise the step is halved, down to ``last_step``. It ends where no
+    neighbour at the final step is better. ``out`` (ROW,) receives the best configuration.
+    Returns (evaluations, final step).
+    """
+    best = np.empty(3)
+    best[:] = start
+    q_best = solve_one(height, width, best, hand, decay, out, rot, pos, work)
+    evals = 1
+    if probe:  # a lattice around the start: the Q landscape has many local maxima
+        origin = best.copy()
+        trial = np.empty(3)
+        for i in range(-PROBE_HALF, PROBE_HALF + 1):
+            for j in range(-PROBE_HALF, PROBE_HALF + 1):
+                for k in range(-PROBE_HALF, PROBE_HALF + 1):
+                    trial[0] = origin[0] + i * PROBE_CELL
+                    trial[1] = origin[1] + j * PROBE_CELL
+                    trial[2] = origin[2] + k * PROBE_CELL
+                    q = solve_one(height, width, trial, hand, decay, scratch, rot, pos, work)
+                    evals += 1
+                    if q > q_best:
+                        q_best = q
+                        best[:] = trial
+                        out[:] = scratch
+        if q_best <= 0.0:
+            return evals, first_step
+    step = first_step
+    trial = np.empty(3)
+    cand = np.empty(3)
+    cand_row = np.empty(ROW)
+    while evals < max_evals:
+        q_cand = q_best
+        for axis in range(3):
+            for sign in (-1.0, 1.0):
+                trial[:] = best
+                trial[axis] += sign * step
+                q = solve_one(height, width, trial, hand, decay, scratch, rot, pos, work)
+                evals += 1
+                if q > q_cand:
+                    q_cand = q
+                    cand[:] = trial
+                    cand_row[:] = scratch
+        if q_cand > q_best:
+            q_best = q_cand
+            best[:] = cand
+            out[:] = cand_row
+        elif step * 0.5 >= last_step:
+            step *= 0.5
+        else:
+            break
+    return evals, step
+
+
+@njit(cache=True)
+def search_many(
+    heights: FloatArray,
+    widths: FloatArray,
+    starts: FloatArray,
+    use_start: np.ndarray,
+    hand: HandArrays,
+    decay: FloatArray,
+    first_step: float,
+    last_step: float,
+    max_evals: int,
+    out: FloatArray,
+    evals: np.ndarray,
+    final_step: FloatArray,
+) -> None:
+    """Batch of :func:`search_one`; objects without ``use_start`` begin from step (i)."""
+    n_links = hand.link_parent.shape[0]
+    rot = np.zeros((n_links, 3, 3))
+    pos = np.zeros((n_links, 3))
+    work = np.zeros((2, 3, 3))
+    scratch = np.empty(ROW)
+    start = np.empty(3)
+    for s in range(heights.shape[0]):
+        if use_start[s]:
+            start[:] = starts[s]
+        else:
+            initial_reference(hand, widths[s], start)
+        e, st = search_one(
+            heights[s],
+            widths[s],
+            start,
+            hand,
+            decay,
+            first_step,
+            last_step,
+            max_evals,
+            not use_start[s],
+            out[s],
+            scratch,
+            rot,
+            pos,
+            work,
+        )
+        evals[s] = e
+        final_step[s] = st

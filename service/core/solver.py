@@ -1,0 +1,137 @@
+"""Steps (ii)–(vii) for a batch of objects and reference points: the Python face of the kernels."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from service.core import ik
+from service.core.hand_model import HandModel
+from service.core.quality import QualityParams
+from service.core.steps import solve_many
+from service.core.structure import FloatArray, HandArrays, arrays_for, hand_arrays
+
+STATUS_TEXT = {
+    ik.OK: "solved",
+    ik.MIDDLE_UNREACHABLE: "the middle finger cannot reach its contact from this reference point",
+    ik.NO_WRIST_ORIENTATION: "no wrist orientation brings the middle finger onto its contact",
+    ik.THUMB_UNREACHABLE: "the thumb cannot reach its contact",
+    ik.INDEX_UNREACHABLE: "the index finger cannot reach the fingers' face",
+    ik.RING_UNREACHABLE: "the ring finger cannot reach the fingers' face",
+    ik.BAD_INPUT: "height and width must be finite and positive",
+}
+
+
+@dataclass(frozen=True)
+class Configurations:
+    """Solved hand configurations, leading axis n (one per object).
+
+    Frames: object frame O (DESIGN.md). Lengths in metres, angles in radians. Finger order in
+    the (n, 4, ...) arrays is thumb, index, middle, ring.
+    """
+
+    heights: FloatArray  # (n,)
+    widths: FloatArray  # (n,)
+    rows: FloatArray  # (n, ROW) the kernels' packed output
+
+    @property
+    def n(self) -> int:
+        return int(self.rows.shape[0])
+
+    @property
+    def joints(self) -> FloatArray:  # (n, 16), URDF joint order
+        return self.rows[:, ik.Q0 : ik.Q0 + 16]
+
+    @property
+    def wrist_position(self) -> FloatArray:  # (n, 3) root link origin in O
+        return self.rows[:, ik.WPOS : ik.WPOS + 3]
+
+    @property
+    def wrist_rotation(self) -> FloatArray:  # (n, 3, 3) root link axes in O
+        return self.rows[:, ik.WROT : ik.WROT + 9].reshape(-1, 3, 3)
+
+    @property
+    def wrist_angles(self) -> FloatArray:  # (n, 3) Θ_H-4, Θ_H-5, Θ_H-6
+        return self.rows[:, ik.WANG : ik.WANG + 3]
+
+    @property
+    def tip_angles(self) -> FloatArray:  # (n, 4, 2) Θ_F-11, Θ_F-12
+        return self.rows[:, ik.TANG : ik.TANG + 8].reshape(-1, 4, 2)
+
+    @property
+    def tip_centres(self) -> FloatArray:  # (n, 4, 3) fingertip sphere centres in O
+        return self.rows[:, ik.TIPS : ik.TIPS + 12].reshape(-1, 4, 3)
+
+    @property
+    def contacts(self) -> FloatArray:  # (n, 4, 3) contact points in O
+        return self.rows[:, ik.CONT : ik.CONT + 12].reshape(-1, 4, 3)
+
+    @property
+    def quality(self) -> FloatArray:  # (n, 4) q, q_hand, q_fingertips, q_height
+        return self.rows[:, ik.QUAL : ik.QUAL + 4]
+
+    @property
+    def q(self) -> FloatArray:  # (n,)
+        return self.rows[:, ik.QUAL]
+
+    @property
+    def allowed_height(self) -> FloatArray:  # (n,)
+        return self.rows[:, ik.HALLOW]
+
+    @property
+    def status(self) -> np.ndarray:  # (n,) int, see STATUS_TEXT
+        return self.rows[:, ik.STATUS].astype(np.int64)
+
+    @property
+    def within_limits(self) -> np.ndarray:  # (n,) bool: joints and fingertip angles in range
+        return self.rows[:, ik.INLIM] > 0.5
+
+    @property
+    def reference_points(self) -> FloatArray:  # (n, 3) P_T-C in O
+        return self.rows[:, ik.REF : ik.REF + 3]
+
+    @property
+    def valid(self) -> np.ndarray:
+        """(n,) bool: solved, every angle within its range, and the desired height fits."""
+        return (
+            (self.status == ik.OK)
+            & self.within_limits
+            & (self.allowed_height >= self.heights - 1e-12)
+        )
+
+    def take(self, index: np.ndarray | slice | int) -> Configurations:
+        idx = np.atleast_1d(np.arange(self.n)[index])
+        return Configurations(self.heights[idx], self.widths[idx], self.rows[idx])
+
+
+def as_hand_arrays(hand: HandModel | HandArrays | str) -> HandArrays:
+    if isinstance(hand, HandArrays):
+        return hand
+    if isinstance(hand, str):
+        return arrays_for(hand)
+    return hand_arrays(hand)
+
+
+def check_sizes(heights: object, widths: object) -> tuple[FloatArray, FloatArray]:
+    """Broadcast heights and widths to two float arrays of shape (n,)."""
+    h, w = np.broadcast_arrays(np.asarray(heights, dtype=float), np.asarray(widths, dtype=float))
+    return np.ascontiguousarray(h.ravel()), np.ascontiguousarray(w.ravel())
+
+
+def solve_configurations(
+    hand: HandModel | HandArrays | str,
+    heights: object,
+    widths: object,
+    reference_points: object,
+    params: QualityParams | None = None,
+) -> Configurations:
+    """Steps (ii)–(vii) for each object (height, width) with its P_T-C (n, 3) in O."""
+    arrays = as_hand_arrays(hand)
+    h, w = check_sizes(heights, widths)
+    tc = np.ascontiguousarray(np.asarray(reference_points, dtype=float).reshape(-1, 3))
+    if tc.shape[0] != h.shape[0]:
+        raise ValueError(f"reference_points must have shape ({h.shape[0]}, 3), got {tc.shape}")
+    out = np.empty((h.shape[0], ik.ROW))
+    solve_many(h, w, tc, arrays, (params or QualityParams()).as_array(), out)
+    return Configurations(h, w, out)

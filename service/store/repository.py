@@ -1,0 +1,259 @@
+"""Narrow, typed queries on the table store; each takes the caller's ``Session``.
+
+Why: the lifecycle rules of the design live here, in one place. A table set is written while
+``building``, becomes ``ready`` only once every grid point has its sample
+(``finish_table_set``), and is served only after ``activate`` flips the hand's pointer in one
+statement. A ready set is never changed again, and the active one cannot be deleted, so a
+rollback is another flip. Nothing here commits: the caller owns the transaction
+(``with factory.begin() as session:``), so whatever raises midway leaves nothing written.
+
+This module is the one to import: the sample and region rows (``service.store.samples``) and
+the build jobs (``service.store.jobs``) are re-exported here.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from sqlalchemy import delete, select
+from sqlalchemy.orm import Session
+
+from service.store import convert
+from service.store.errors import (
+    HandNotFound,
+    TableSetActive,
+    TableSetImmutable,
+    TableSetIncomplete,
+    TableSetNotFound,
+    TableSetNotReady,
+)
+from service.store.jobs import (
+    create_job,
+    get_job,
+    heartbeat,
+    mark_stale_jobs_failed,
+    running_job,
+    update_job,
+)
+from service.store.models import ActiveTableSet, Hand, TableSet, TableSetStatus, utcnow
+from service.store.samples import (
+    SAMPLE_COLUMNS,
+    count_regions,
+    count_samples,
+    insert_regions,
+    insert_samples,
+    load_regions,
+    load_sample_columns,
+    load_samples,
+)
+from service.store.upsert import upsert
+
+__all__ = [
+    "SAMPLE_COLUMNS",
+    "activate",
+    "active_version",
+    "count_regions",
+    "count_samples",
+    "create_job",
+    "create_table_set",
+    "delete_table_set",
+    "fail_table_set",
+    "finish_table_set",
+    "get_hand",
+    "get_job",
+    "get_table_set",
+    "heartbeat",
+    "insert_regions",
+    "insert_samples",
+    "list_hands",
+    "list_table_sets",
+    "load_regions",
+    "load_sample_columns",
+    "load_samples",
+    "mark_stale_jobs_failed",
+    "running_job",
+    "update_job",
+    "upsert_hand",
+]
+
+
+# --- hands ---------------------------------------------------------------------------------
+
+
+def upsert_hand(session: Session, name: str, model_json: str) -> None:
+    """Store the hand model ``model_json`` (a JSON document) under ``name``, replacing it."""
+    json.loads(model_json)  # refuse what is not JSON (ValueError) before it is stored
+    now = utcnow()
+    upsert(
+        session,
+        Hand,
+        {"name": name, "model_json": model_json, "created_at": now, "updated_at": now},
+        key=("name",),
+        changing=("model_json", "updated_at"),
+    )
+
+
+def get_hand(session: Session, name: str) -> Hand:
+    hand = session.get(Hand, name, populate_existing=True)
+    if hand is None:
+        raise HandNotFound(name)
+    return hand
+
+
+def list_hands(session: Session) -> list[Hand]:
+    return list(session.scalars(select(Hand).order_by(Hand.name)))
+
+
+# --- table sets ----------------------------------------------------------------------------
+
+
+def _grid(name: str, values: Sequence[float] | npt.ArrayLike) -> list[float]:
+    array = np.asarray(values, dtype=np.float64)
+    if array.ndim != 1 or array.size == 0 or not np.isfinite(array).all():
+        raise ValueError(f"{name} must be a non-empty 1-D array of finite values")
+    if np.any(np.diff(array) <= 0):
+        raise ValueError(f"{name} must be strictly increasing")
+    return array.tolist()  # type: ignore[no-any-return]
+
+
+def create_table_set(
+    session: Session,
+    hand: str,
+    params: Mapping[str, Any],
+    grid_heights: Sequence[float] | npt.ArrayLike,
+    grid_widths: Sequence[float] | npt.ArrayLike,
+    *,
+    job_id: str | None = None,
+) -> int:
+    """A new, empty set in status ``building`` for ``hand`` on the grid given; its version.
+
+    ``grid_heights``/``grid_widths`` are the grid's coordinates in metres, ascending; a
+    sample's ``i``/``j`` index into them.
+    """
+    hand_row = get_hand(session, hand)
+    table_set = TableSet(
+        hand=hand,
+        hand_sha256=hashlib.sha256(hand_row.model_json.encode()).hexdigest(),
+        status=TableSetStatus.BUILDING,
+        params=convert.to_jsonable(params),
+        grid_heights=_grid("grid_heights", grid_heights),
+        grid_widths=_grid("grid_widths", grid_widths),
+        n_samples=0,
+        n_feasible=0,
+        n_regions=0,
+        job_id=job_id,
+    )
+    session.add(table_set)
+    session.flush()
+    return table_set.version
+
+
+def get_table_set(session: Session, version: int) -> TableSet:
+    table_set = session.get(TableSet, version, populate_existing=True)
+    if table_set is None:
+        raise TableSetNotFound(version)
+    return table_set
+
+
+def list_table_sets(session: Session, hand: str | None = None) -> list[TableSet]:
+    """All sets (of ``hand``, if given), oldest first, in every status."""
+    query = select(TableSet).order_by(TableSet.version)
+    if hand is not None:
+        query = query.where(TableSet.hand == hand)
+    return list(session.scalars(query.execution_options(populate_existing=True)))
+
+
+def _building(session: Session, version: int) -> TableSet:
+    table_set = get_table_set(session, version)
+    if table_set.status != TableSetStatus.BUILDING:
+        raise TableSetImmutable(version, table_set.status)
+    return table_set
+
+
+def finish_table_set(
+    session: Session,
+    version: int,
+    stats: Mapping[str, Any] | None,
+    timings: Mapping[str, Any] | None,
+    domain: Mapping[str, Any] | None,
+    partition: Mapping[str, Any] | None,
+) -> TableSet:
+    """Mark a completely written ``building`` set ``ready``; it is immutable from then on.
+
+    ``n_samples``, ``n_feasible`` and ``n_regions`` are counted from the stored rows; a set
+    whose grid has a point without a sample is refused (``TableSetIncomplete``).
+    """
+    table_set = _building(session, version)
+    expected = len(table_set.grid_heights) * len(table_set.grid_widths)
+    found = count_samples(session, version)
+    if found != expected:
+        raise TableSetIncomplete(version, expected, found)
+    table_set.n_samples = found
+    table_set.n_feasible = count_samples(session, version, feasible=True)
+    table_set.n_regions = count_regions(session, version)
+    table_set.stats = convert.to_jsonable(stats)
+    table_set.timings = convert.to_jsonable(timings)
+    table_set.domain = convert.to_jsonable(domain)
+    table_set.partition = convert.to_jsonable(partition)
+    table_set.status = TableSetStatus.READY
+    table_set.finished_at = utcnow()
+    session.flush()
+    return table_set
+
+
+def fail_table_set(session: Session, version: int, error: str) -> None:
+    """Mark a set that is not ``ready`` as ``failed`` with ``error``; it can never be served."""
+    table_set = get_table_set(session, version)
+    if table_set.status == TableSetStatus.READY:
+        raise TableSetImmutable(version, table_set.status)
+    table_set.status = TableSetStatus.FAILED
+    table_set.error = error
+    table_set.finished_at = utcnow()
+    session.flush()
+
+
+def activate(session: Session, hand: str, version: int) -> int | None:
+    """Serve the ``ready`` set ``version`` for ``hand``; the version served before, if any.
+
+    The flip is one INSERT-or-UPDATE of the hand's pointer in the caller's transaction; the
+    previous set and its rows are untouched, so rolling back is activating it again.
+    """
+    table_set = session.scalars(
+        select(TableSet)
+        .where(TableSet.version == version)
+        .with_for_update(read=True)  # PostgreSQL: nobody deletes the set meanwhile
+        .execution_options(populate_existing=True)
+    ).one_or_none()
+    if table_set is None or table_set.hand != hand:
+        raise TableSetNotFound(version, hand)
+    if table_set.status != TableSetStatus.READY:
+        raise TableSetNotReady(version, table_set.status)
+    previous = active_version(session, hand)
+    upsert(
+        session,
+        ActiveTableSet,
+        {"hand": hand, "table_set_version": version, "activated_at": utcnow()},
+        key=("hand",),
+        changing=("table_set_version", "activated_at"),
+    )
+    return previous
+
+
+def active_version(session: Session, hand: str) -> int | None:
+    """The version served for ``hand``, or None if none was ever activated."""
+    return session.scalar(
+        select(ActiveTableSet.table_set_version).where(ActiveTableSet.hand == hand)
+    )
+
+
+def delete_table_set(session: Session, version: int) -> None:
+    """Delete a set with its samples and regions; the active set is refused."""
+    table_set = get_table_set(session, version)
+    if active_version(session, table_set.hand) == version:
+        raise TableSetActive(version, table_set.hand)
+    session.execute(delete(TableSet).where(TableSet.version == version))
