@@ -1,9 +1,124 @@
-"""Table-set commands of ``python -m offline`` (build, tables, activate, report)."""
+"""Table-set commands of ``python -m offline``: build, tables, activate, report."""
 
 from __future__ import annotations
 
 import argparse
+import json
+import logging
+import sys
+
+from offline.grid import GridSpec
+from service.core.hand_model import available_hands
+from service.core.quality import QualityParams
+from service.store import db, repository
+from service.store.errors import StoreError
+
+
+def _url(args: argparse.Namespace) -> str:
+    return str(args.database_url or db.database_url_from_env())
+
+
+def _cmd_build(args: argparse.Namespace) -> int:
+    from offline.build import BuildCancelled, BuildParams, run_build
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
+    grid = GridSpec(
+        args.height_min,
+        args.height_max,
+        args.resolution,
+        args.width_min,
+        args.width_max,
+        args.resolution,
+    )
+    quality = QualityParams(args.joint_decay, args.tip_decay, args.height_decay)
+    params = BuildParams(
+        hand=args.hand,
+        grid=grid,
+        quality=quality,
+        threshold=args.threshold,
+        workers=args.workers,
+        off_grid_samples=args.off_grid_samples,
+    )
+    try:
+        version, summary = run_build(params, _url(args), args.job_id)
+    except BuildCancelled as exc:
+        print(f"build cancelled: {exc}", file=sys.stderr)
+        return 4
+    except StoreError as exc:
+        print(f"build refused: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def _cmd_tables(args: argparse.Namespace) -> int:
+    url = _url(args)
+    db.upgrade_to_head(url)
+    factory = db.make_session_factory(db.make_engine(url))
+    with factory.begin() as session:
+        for t in repository.list_table_sets(session, args.hand):
+            active = repository.active_version(session, t.hand) == t.version
+            print(
+                f"{t.version:5d} {t.hand:16s} {t.status:9s} samples={t.n_samples:6d} "
+                f"feasible={t.n_feasible:6d} regions={t.n_regions:4d} "
+                f"{t.created_at:%Y-%m-%d %H:%M:%S}{'  ACTIVE' if active else ''}"
+            )
+    return 0
+
+
+def _cmd_activate(args: argparse.Namespace) -> int:
+    url = _url(args)
+    db.upgrade_to_head(url)
+    factory = db.make_session_factory(db.make_engine(url))
+    try:
+        with factory.begin() as session:
+            hand = repository.get_table_set(session, args.version).hand
+            previous = repository.activate(session, hand, args.version)
+    except StoreError as exc:
+        print(f"cannot activate: {exc}", file=sys.stderr)
+        return 2
+    print(f"{hand}: active table set {previous} -> {args.version}")
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from offline.report import write_report
+
+    try:
+        files = write_report(_url(args), args.version, args.out)
+    except StoreError as exc:
+        print(f"cannot report: {exc}", file=sys.stderr)
+        return 2
+    for path in files:
+        print(path)
+    return 0
 
 
 def add_table_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    """Filled in by the offline build."""
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--database-url", help="SQLAlchemy URL (default: GRASP_DATABASE_URL)")
+    build = sub.add_parser("build", parents=[common], help="sweep, fit, validate, publish")
+    build.add_argument("--hand", default="allegro_right", choices=available_hands())
+    build.add_argument("--resolution", type=float, default=0.001, help="grid step, m")
+    build.add_argument("--height-min", type=float, default=0.001)
+    build.add_argument("--height-max", type=float, default=0.200)
+    build.add_argument("--width-min", type=float, default=0.001)
+    build.add_argument("--width-max", type=float, default=0.200)
+    build.add_argument("--threshold", type=float, default=0.001, help="fit error limit, m")
+    build.add_argument("--workers", type=int, default=None, help="processes (default: cores)")
+    build.add_argument("--joint-decay", type=float, default=QualityParams.joint_decay)
+    build.add_argument("--tip-decay", type=float, default=QualityParams.tip_decay)
+    build.add_argument("--height-decay", type=float, default=QualityParams.height_decay)
+    build.add_argument("--off-grid-samples", type=int, default=200)
+    build.add_argument("--job-id", help="an existing queued job row to report into")
+    build.set_defaults(func=_cmd_build)
+    tables = sub.add_parser("tables", parents=[common], help="list table sets")
+    tables.add_argument("--hand", default=None)
+    tables.set_defaults(func=_cmd_tables)
+    activate = sub.add_parser("activate", parents=[common], help="serve an earlier set")
+    activate.add_argument("version", type=int)
+    activate.set_defaults(func=_cmd_activate)
+    report = sub.add_parser("report", parents=[common], help="figures and JSON summary")
+    report.add_argument("version", type=int)
+    report.add_argument("--out", required=True, help="output folder")
+    report.set_defaults(func=_cmd_report)

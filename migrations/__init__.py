@@ -1,0 +1,1 @@
+"""Alembic migrations of the table store, a package so that they ship with an install."""

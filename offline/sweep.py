@@ -1,0 +1,170 @@
+"""Step 1 of the paper: the optimal configuration at every grid sample, in parallel.
+
+Each width column is one task: heights ascend, the first is searched from step (i) with the
+probe lattice, and each next height starts from the previous optimum (warm start), so the
+optimum follows one continuous branch and the surfaces fit it. Feasibility is monotone in
+height (a configuration that leaves h' free inside the hand leaves every h < h' free), so a
+column stops after ``stop_after`` consecutive infeasible heights; the rest are stored as
+pruned. Tasks run on a ``concurrent.futures`` executor; results do not depend on it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from concurrent.futures import Executor, ProcessPoolExecutor
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from offline.grid import GridSpec
+from service.core import ik
+from service.core.quality import QualityParams
+from service.core.search import SearchParams, optimal_configurations
+from service.core.structure import arrays_for
+
+PRUNED = 7  # status of a sample not searched because lower heights were already infeasible
+WARM_FIRST_STEP = 0.001  # m: a warm start is within ~1 mm of the next optimum
+
+
+@dataclass(frozen=True)
+class ColumnResult:
+    j: int
+    rows: np.ndarray  # (n_heights, ROW), NaN rows where pruned
+    evaluations: np.ndarray  # (n_heights,)
+    valid: np.ndarray  # (n_heights,) bool
+
+
+def bottom_row_starts(
+    hand: str, widths: np.ndarray, height: float, quality: QualityParams, search: SearchParams
+) -> np.ndarray:
+    """Optimal P_T-C (n_w, 3) along the lowest height, each width warm-started from the last.
+
+    Chaining the columns' starting points keeps neighbouring columns on one branch of optima,
+    so the surfaces do not have to follow jumps between local maxima; NaN where infeasible.
+    """
+    arrays = arrays_for(hand)
+    warm = replace(search, first_step=min(WARM_FIRST_STEP, search.first_step))
+    out = np.full((widths.size, 3), np.nan)
+    start: np.ndarray | None = None
+    for j, w in enumerate(widths):
+        res = None
+        if start is not None:
+            res = optimal_configurations(arrays, [height], [w], quality, warm, starts=start)
+        if res is None or not res.configurations.valid[0]:
+            res = optimal_configurations(arrays, [height], [w], quality, search)
+        if res.configurations.valid[0]:
+            start = res.configurations.reference_points[0:1].copy()
+            out[j] = start[0]
+        else:
+            start = None
+    return out
+
+
+def sweep_column(
+    hand: str,
+    j: int,
+    width: float,
+    heights: np.ndarray,
+    quality: QualityParams,
+    search: SearchParams,
+    stop_after: int,
+    first_start: np.ndarray | None = None,
+) -> ColumnResult:
+    arrays = arrays_for(hand)
+    rows = np.full((heights.size, ik.ROW), np.nan)
+    rows[:, ik.STATUS] = PRUNED
+    rows[:, ik.QUAL : ik.QUAL + 4] = 0.0
+    evals = np.zeros(heights.size, dtype=np.int64)
+    valid = np.zeros(heights.size, dtype=bool)
+    warm = replace(search, first_step=min(WARM_FIRST_STEP, search.first_step))
+    start = first_start if first_start is not None and np.isfinite(first_start).all() else None
+    misses = 0
+    for i, h in enumerate(heights):
+        if start is None:
+            res = optimal_configurations(arrays, [h], [width], quality, search)
+        else:
+            res = optimal_configurations(arrays, [h], [width], quality, warm, starts=start)
+            if not res.configurations.valid[0]:  # the branch ended: search afresh
+                fresh = optimal_configurations(arrays, [h], [width], quality, search)
+                res_evals = res.evaluations + fresh.evaluations
+                if fresh.configurations.q[0] > res.configurations.q[0]:
+                    res = fresh
+                res = replace(res, evaluations=res_evals)
+        c = res.configurations
+        rows[i] = c.rows[0]
+        evals[i] = res.evaluations[0]
+        valid[i] = c.valid[0]
+        if valid[i]:
+            start = c.reference_points[0:1].copy()
+            misses = 0
+        else:
+            start = None
+            misses += 1
+            if misses >= stop_after:
+                break
+    return ColumnResult(j, rows, evals, valid)
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    grid: GridSpec
+    rows: np.ndarray  # (n_h, n_w, ROW)
+    evaluations: np.ndarray  # (n_h, n_w)
+    valid: np.ndarray  # (n_h, n_w) bool: the feasible samples
+
+    @property
+    def heights(self) -> np.ndarray:
+        return np.broadcast_to(self.grid.heights[:, None], self.valid.shape)
+
+    @property
+    def widths(self) -> np.ndarray:
+        return np.broadcast_to(self.grid.widths[None, :], self.valid.shape)
+
+
+def sweep(
+    grid: GridSpec,
+    hand: str = "allegro_right",
+    quality: QualityParams | None = None,
+    search: SearchParams | None = None,
+    executor: Executor | None = None,
+    workers: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    stop_after: int = 3,
+) -> SweepResult:
+    """Solve every grid sample; ``progress(done, total)`` is called per finished column."""
+    quality = quality or QualityParams()
+    search = search or SearchParams()
+    heights = grid.heights
+    widths = grid.widths
+    rows = np.empty((heights.size, widths.size, ik.ROW))
+    evals = np.zeros((heights.size, widths.size), dtype=np.int64)
+    valid = np.zeros((heights.size, widths.size), dtype=bool)
+    own = executor is None
+    pool = executor or ProcessPoolExecutor(max_workers=workers)
+    try:
+        starts = bottom_row_starts(hand, widths, float(heights[0]), quality, search)
+        futures = [
+            pool.submit(
+                sweep_column,
+                hand,
+                j,
+                float(w),
+                heights,
+                quality,
+                search,
+                stop_after,
+                starts[j : j + 1],
+            )
+            for j, w in enumerate(widths)
+        ]
+        for done, fut in enumerate(futures, start=1):
+            col = fut.result()
+            rows[:, col.j] = col.rows
+            evals[:, col.j] = col.evaluations
+            valid[:, col.j] = col.valid
+            if progress is not None:
+                progress(done, len(futures))
+    finally:
+        if own:
+            pool.shutdown(cancel_futures=True)
+    return SweepResult(grid, rows, evals, valid)

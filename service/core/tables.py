@@ -1,0 +1,130 @@
+"""A published table set in memory: grid, feasible domain, regions and their surfaces.
+
+Regions are axis-aligned rectangles of the [height, width] plane that tile the grid (a k-d
+partition, see offline/partition.py), each with three second-order surfaces W_x, W_y, W_z of
+P_T-C. The feasible domain is stored per grid width as the lowest and highest feasible grid
+height, so an ungraspable size is known without solving.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from service.core.structure import FloatArray
+from service.core.surfaces import design_matrix
+
+
+@dataclass(frozen=True)
+class RegionFit:
+    """One region: its rectangle (metres) and the coefficients of W_x, W_y, W_z."""
+
+    index: int
+    bounds: dict[str, list[float]]  # {"height": [lo, hi], "width": [lo, hi]}
+    coef_x: list[float]
+    coef_y: list[float]
+    coef_z: list[float]
+    max_error: dict[str, float]
+    n_samples: int
+
+    def coefficients(self) -> FloatArray:
+        """(6, 3) coefficients, columns x, y, z."""
+        return np.array([self.coef_x, self.coef_y, self.coef_z], dtype=float).T
+
+
+@dataclass(frozen=True)
+class GraspTable:
+    """What the online path needs of one table set; every method is vectorised over (n,)."""
+
+    version: int
+    hand: str
+    grid: dict[str, list[float]]  # {"height": [min, max, step], "width": [min, max, step]}
+    regions: list[RegionFit]
+    domain: dict[str, Any]  # {"widths": [...], "height_lo": [...|None], "height_hi": [...]}
+    quality: dict[str, float]
+
+    def __post_init__(self) -> None:
+        fitted = [r for r in self.regions if r.coef_x]
+        bounds = np.array(
+            [r.bounds["height"] + r.bounds["width"] for r in fitted], dtype=float
+        ).reshape(-1, 4)
+        coefs = np.array([r.coefficients() for r in fitted]).reshape(-1, 6, 3)
+        lo = np.array([np.nan if v is None else v for v in self.domain["height_lo"]], float)
+        hi = np.array([np.nan if v is None else v for v in self.domain["height_hi"]], float)
+        object.__setattr__(self, "_bounds", bounds)
+        object.__setattr__(self, "_coefs", coefs)
+        object.__setattr__(self, "_index", np.array([r.index for r in fitted], dtype=np.int64))
+        object.__setattr__(self, "_widths", np.asarray(self.domain["widths"], dtype=float))
+        object.__setattr__(self, "_lo", lo)
+        object.__setattr__(self, "_hi", hi)
+
+    @classmethod
+    def from_store(cls, table_set: Any, region_rows: list[Any]) -> GraspTable:
+        """From the ORM rows of a table set and its regions."""
+        regions = [
+            RegionFit(
+                index=int(r.index),
+                bounds=r.bounds,
+                coef_x=list(r.coef_x or []),
+                coef_y=list(r.coef_y or []),
+                coef_z=list(r.coef_z or []),
+                max_error=dict(r.max_error or {}),
+                n_samples=int(r.n_samples),
+            )
+            for r in region_rows
+        ]
+        params = table_set.params
+        return cls(
+            version=int(table_set.version),
+            hand=str(table_set.hand),
+            grid=params["grid"],
+            regions=regions,
+            domain=table_set.domain,
+            quality=params["quality"],
+        )
+
+    def in_grid(self, heights: object, widths: object) -> np.ndarray:
+        h = np.asarray(heights, dtype=float)
+        w = np.asarray(widths, dtype=float)
+        (h0, h1, _), (w0, w1, _) = self.grid["height"], self.grid["width"]
+        tol = 1e-12  # grid ends computed from floats: keep the end points inside
+        return (h >= h0 - tol) & (h <= h1 + tol) & (w >= w0 - tol) & (w <= w1 + tol)
+
+    def feasible(self, heights: object, widths: object) -> np.ndarray:
+        """Inside the graspable domain: both neighbouring grid widths admit this height."""
+        h = np.asarray(heights, dtype=float)
+        w = np.asarray(widths, dtype=float)
+        widths_ = self._widths  # type: ignore[attr-defined]
+        n = widths_.size
+        j1 = np.clip(np.searchsorted(widths_, w - 1e-12), 0, n - 1)
+        j0 = np.clip(np.where(np.isclose(widths_[j1], w, rtol=0, atol=1e-12), j1, j1 - 1), 0, n - 1)
+        lo = np.fmax(self._lo[j0], self._lo[j1])  # type: ignore[attr-defined]
+        hi = np.fmin(self._hi[j0], self._hi[j1])  # type: ignore[attr-defined]
+        both = np.isfinite(self._hi[j0]) & np.isfinite(self._hi[j1])  # type: ignore[attr-defined]
+        return self.in_grid(h, w) & both & (h >= lo - 1e-12) & (h <= hi + 1e-12)
+
+    def region_of(self, heights: object, widths: object) -> np.ndarray:
+        """Index of the fitted region holding each size, -1 where none does."""
+        h = np.atleast_1d(np.asarray(heights, dtype=float))[:, None]
+        w = np.atleast_1d(np.asarray(widths, dtype=float))[:, None]
+        b = self._bounds  # type: ignore[attr-defined]
+        inside = (h >= b[:, 0]) & (h < b[:, 1]) & (w >= b[:, 2]) & (w < b[:, 3])
+        found = inside.any(axis=1)
+        first = np.argmax(inside, axis=1)
+        return np.where(found, self._index[first], -1)  # type: ignore[attr-defined]
+
+    def reference_points(self, heights: object, widths: object) -> FloatArray:
+        """P_T-C (n, 3) from the region's surfaces; NaN rows where no region holds the size."""
+        h = np.atleast_1d(np.asarray(heights, dtype=float))
+        w = np.atleast_1d(np.asarray(widths, dtype=float))
+        region = self.region_of(h, w)
+        slot = np.searchsorted(self._index, region)  # type: ignore[attr-defined]
+        slot = np.clip(slot, 0, max(len(self._index) - 1, 0))  # type: ignore[attr-defined]
+        a = design_matrix(h, w)
+        out = np.full((h.size, 3), np.nan)
+        ok = region >= 0
+        if ok.any():
+            out[ok] = np.einsum("nk,nkc->nc", a[ok], self._coefs[slot[ok]])  # type: ignore[attr-defined]
+        return out

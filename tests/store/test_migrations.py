@@ -1,0 +1,116 @@
+"""The schema comes from the migrations alone: they round trip and agree with the models."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from alembic import command
+from alembic.autogenerate import compare_metadata
+from alembic.runtime.migration import MigrationContext
+from alembic.script import ScriptDirectory
+from sqlalchemy import inspect
+
+from service.store import db
+from service.store.models import Base
+
+TABLES = {"hands", "table_sets", "samples", "regions", "build_jobs", "active_table_sets"}
+
+
+@pytest.fixture
+def url(tmp_path: Path) -> str:
+    return f"sqlite:///{tmp_path / 'store.db'}"
+
+
+def _tables(url: str) -> set[str]:
+    engine = db.make_engine(url)
+    try:
+        return set(inspect(engine).get_table_names()) - {"alembic_version"}
+    finally:
+        engine.dispose()
+
+
+def test_upgrade_downgrade_upgrade_round_trip(url: str) -> None:
+    db.upgrade_to_head(url)
+    assert _tables(url) == TABLES
+    assert db.current_revision(url) == db.head_revision()
+
+    db.downgrade(url, "base")
+    assert _tables(url) == set()
+    assert db.current_revision(url) is None
+
+    db.upgrade_to_head(url)
+    assert _tables(url) == TABLES
+    assert db.current_revision(url) == db.head_revision()
+
+
+def test_migrated_schema_matches_models(url: str) -> None:
+    db.upgrade_to_head(url)
+    engine = db.make_engine(url)
+    with engine.connect() as connection:
+        context = MigrationContext.configure(connection, opts={"compare_type": True})
+        differences = compare_metadata(context, Base.metadata)
+    engine.dispose()
+    assert differences == []
+
+
+def test_one_linear_history() -> None:
+    script = ScriptDirectory.from_config(db.alembic_config())
+    assert len(script.get_heads()) == 1
+    assert [rev.revision for rev in script.walk_revisions()][-1] == "0001"
+
+
+def test_migrations_do_not_depend_on_the_working_directory(
+    url: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)  # no alembic.ini, no migrations/ here
+    db.upgrade_to_head(url)
+    assert _tables(url) == TABLES
+
+
+def test_env_takes_the_url_from_the_environment(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    target = tmp_path / "from_env" / "grasp.db"
+    monkeypatch.setenv("GRASP_DATABASE_URL", f"sqlite:///{target}")
+    command.upgrade(db.alembic_config(), "head")  # no URL in the configuration
+    assert _tables(f"sqlite:///{target}") == TABLES
+
+
+def test_default_url_is_grasp_db_in_the_working_directory(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.delenv("GRASP_DATABASE_URL", raising=False)
+    monkeypatch.chdir(tmp_path)
+    command.upgrade(db.alembic_config(), "head")
+    assert (tmp_path / "grasp.db").is_file()
+    assert _tables(f"sqlite:///{tmp_path / 'grasp.db'}") == TABLES
+
+
+def test_sqlite_connections_use_wal_foreign_keys_and_busy_timeout(url: str) -> None:
+    db.upgrade_to_head(url)
+    engine = db.make_engine(url)
+    with engine.connect() as connection:
+        assert connection.exec_driver_sql("PRAGMA journal_mode").scalar() == "wal"
+        assert connection.exec_driver_sql("PRAGMA foreign_keys").scalar() == 1
+        busy = connection.exec_driver_sql("PRAGMA busy_timeout").scalar()
+        assert busy == db.SQLITE_BUSY_TIMEOUT_MS
+    engine.dispose()
+
+
+def test_make_engine_creates_the_parent_directory(tmp_path: Path) -> None:
+    path = tmp_path / "a" / "b" / "store.db"
+    engine = db.make_engine(f"sqlite:///{path}")
+    with engine.connect() as connection:
+        connection.exec_driver_sql("SELECT 1")
+    engine.dispose()
+    assert path.is_file()
+
+
+def test_migrations_directory_ships_as_a_package() -> None:
+    directory = db.migrations_dir()
+    assert (directory / "__init__.py").is_file()
+    assert (directory / "versions" / "__init__.py").is_file()
+    assert (directory / "script.py.mako").is_file()
