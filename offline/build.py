@@ -147,7 +147,9 @@ class JobReporter:
             return
         self.last = now
         with self.factory.begin() as session:
-            state = repository.heartbeat(session, self.job_id, min(max(progress, 0.0), 1.0), message)
+            state = repository.heartbeat(
+                session, self.job_id, min(max(progress, 0.0), 1.0), message
+            )
         if state != JobState.RUNNING:
             raise BuildCancelled(f"job is {state}")
 

@@ -40,7 +40,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
         off_grid_samples=args.off_grid_samples,
     )
     try:
-        version, summary = run_build(params, _url(args), args.job_id)
+        _version, summary = run_build(params, _url(args), args.job_id)
     except BuildCancelled as exc:
         print(f"build cancelled: {exc}", file=sys.stderr)
         return 4

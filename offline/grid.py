@@ -26,7 +26,9 @@ class GridSpec:
         for axis in ("height", "width"):
             lo, hi, step = (getattr(self, f"{axis}_{k}") for k in ("min", "max", "step"))
             if not (np.isfinite([lo, hi, step]).all() and 0 < lo <= hi and step > 0):
-                raise ValueError(f"{axis}: need 0 < min <= max and step > 0, got {lo}, {hi}, {step}")
+                raise ValueError(
+                    f"{axis}: need 0 < min <= max and step > 0, got {lo}, {hi}, {step}"
+                )
             if (hi - lo) / step > 100_000:
                 raise ValueError(f"{axis}: more than 100,000 grid points")
 

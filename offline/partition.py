@@ -134,7 +134,9 @@ def _best_cut(
 ) -> list[tuple[int, int, int, int]]:
     """The two halves of the cut (at one of a few candidate lines) with the lowest worst error."""
     candidates: list[tuple[tuple[int, int, int, int], tuple[int, int, int, int]]] = []
-    block = np.where(feasible[i0 : i1 + 1, j0 : j1 + 1, None], ref[i0 : i1 + 1, j0 : j1 + 1], np.nan)
+    block = np.where(
+        feasible[i0 : i1 + 1, j0 : j1 + 1, None], ref[i0 : i1 + 1, j0 : j1 + 1], np.nan
+    )
     cuts_h = [i0 + max(1, round(f * (i1 - i0 + 1))) - 1 for f in (0.25, 0.5, 0.75)]
     cuts_w = [j0 + max(1, round(f * (j1 - j0 + 1))) - 1 for f in (0.25, 0.5, 0.75)]
     # The paper's "gradient method": also cut where P_T-C jumps most between neighbours.

@@ -61,7 +61,8 @@ def search_one(
     With ``probe`` it first solves a lattice of points around the start and climbs from the
     best of them. Each iteration solves the six neighbours at ±step along x, y and z and
     moves to the best one if it improves Q; otherwise the step is halved, down to
-    ``last_step``. It ends where no neighbour at the final step is better. ``out`` (ROW,) receives the best configuration.
+    ``last_step``. It ends where no neighbour at the final step is better. ``out`` (ROW,)
+    receives the best configuration.
     Returns (evaluations, final step).
     """
     best = np.empty(3)

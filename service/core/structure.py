@@ -12,7 +12,7 @@ It also tabulates the equal-flexion distance relations (paper step ii) once per 
 from __future__ import annotations
 
 from functools import lru_cache
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -70,7 +70,7 @@ def _require(cond: bool, what: str) -> None:
         raise ValueError(f"hand structure not supported: {what}")
 
 
-def _close(a: object, b: object) -> bool:
+def _close(a: Any, b: Any) -> bool:
     return bool(np.allclose(a, b, atol=1e-12))
 
 
@@ -117,21 +117,33 @@ def _monotone_table(
     return dist[::-1].copy(), grid[::-1].copy()
 
 
+def joint_order(model: HandModel) -> list[JointSpec]:
+    """Joints with every parent before its children (the kernels' link order, minus the root)."""
+    links = {model.root_link}
+    order: list[JointSpec] = []
+    pending = list(model.joints)
+    while pending:
+        ready = [j for j in pending if j.parent in links]
+        _require(bool(ready), "the joint tree is not connected to the root link")
+        for j in ready:
+            links.add(j.child)
+            order.append(j)
+            pending.remove(j)
+    return order
+
+
+def link_names(model: HandModel) -> list[str]:
+    """Link names in the order of the kernels' link arrays (the root first)."""
+    return [model.root_link] + [j.child for j in joint_order(model)]
+
+
 def hand_arrays(model: HandModel) -> HandArrays:
     """Build (and check) the kernels' view of ``model``."""
     names = model.actuated_joint_names
     _require(len(names) == 16, f"16 actuated joints expected, found {len(names)}")
     qindex = {n: i for i, n in enumerate(names)}
-    links = [model.root_link]
-    order: list[JointSpec] = []
-    pending = list(model.joints)
-    while pending:  # parents before children, whatever the file order
-        ready = [j for j in pending if j.parent in links]
-        _require(bool(ready), "the joint tree is not connected to the root link")
-        for j in ready:
-            links.append(j.child)
-            order.append(j)
-            pending.remove(j)
+    order = joint_order(model)
+    links = link_names(model)
     L = len(links)
     link_parent = np.full(L, -1, dtype=np.int64)
     link_rot = np.tile(np.eye(3), (L, 1, 1))

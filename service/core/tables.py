@@ -126,5 +126,5 @@ class GraspTable:
         out = np.full((h.size, 3), np.nan)
         ok = region >= 0
         if ok.any():
-            out[ok] = np.einsum("nk,nkc->nc", a[ok], self._coefs[slot[ok]])  # type: ignore[attr-defined]
+            out[ok] = np.einsum("nk,nkc->nc", a[ok], self._coefs[slot[ok]])  # type: ignore[attr-defined,arg-type]
         return out

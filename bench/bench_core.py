@@ -1,0 +1,53 @@
+"""Core speed: configurations per second (batch of 100,000), one configuration, one search.
+
+.venv/bin/python bench/bench_core.py
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from service.core.search import optimal_configurations
+from service.core.solver import solve_configurations
+from service.core.structure import arrays_for
+
+
+def main() -> None:
+    arrays = arrays_for("allegro_right")
+    rng = np.random.default_rng(0)
+    seeds = optimal_configurations(arrays, [0.03, 0.05, 0.02], [0.05, 0.04, 0.07]).configurations
+    n = 100_000
+    pick = rng.integers(0, 3, n)
+    h = seeds.heights[pick]
+    w = seeds.widths[pick]
+    refs = seeds.reference_points[pick] + rng.normal(0, 0.002, (n, 3))
+    solve_configurations(arrays, h[:10], w[:10], refs[:10])  # compile / load the cache
+    best = np.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        solve_configurations(arrays, h, w, refs)
+        best = min(best, time.perf_counter() - t0)
+    print(f"batch of {n}: {n / best:,.0f} configurations/s (best of 3, one core)")
+    times = []
+    for k in range(2000):
+        t0 = time.perf_counter()
+        solve_configurations(arrays, h[k : k + 1], w[k : k + 1], refs[k : k + 1])
+        times.append(time.perf_counter() - t0)
+    print(
+        f"one configuration: median {np.median(times) * 1e6:.1f} us, p99 "
+        f"{np.percentile(times, 99) * 1e6:.1f} us (solve_configurations, n=1)"
+    )
+    times = []
+    for k in range(50):
+        t0 = time.perf_counter()
+        optimal_configurations(arrays, [h[k]], [w[k]])
+        times.append(time.perf_counter() - t0)
+    print(f"one optimal search (steps i+viii): median {np.median(times) * 1e3:.2f} ms")
+    ratio = np.median(times) / (best / n)
+    print(f"optimal search / one batch configuration: {ratio:,.0f}x")
+
+
+if __name__ == "__main__":
+    main()

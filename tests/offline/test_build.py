@@ -1,0 +1,174 @@
+from __future__ import annotations
+
+import hashlib
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from offline.build import BuildParams, run_build
+from offline.grid import GridSpec
+from offline.report import write_report
+from service.core.solver import solve_configurations
+from service.core.tables import GraspTable
+from service.store import db, repository
+
+# 6 mm over the Allegro's graspable corner: a few hundred samples, a few seconds.
+GRID = GridSpec(0.004, 0.100, 0.006, 0.016, 0.118, 0.006)
+
+
+def _params(**kw) -> BuildParams:
+    return BuildParams(grid=GRID, off_grid_samples=40, workers=2, **kw)
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    url = f"sqlite:///{tmp_path_factory.mktemp('build') / 'grasp.db'}"
+    version, summary = run_build(_params(), url)
+    return url, version, summary
+
+
+def _table(url: str, version: int) -> GraspTable:
+    factory = db.make_session_factory(db.make_engine(url))
+    with factory.begin() as s:
+        return GraspTable.from_store(
+            repository.get_table_set(s, version), repository.load_regions(s, version)
+        )
+
+
+def _columns(url: str, version: int) -> dict:
+    factory = db.make_session_factory(db.make_engine(url))
+    with factory.begin() as s:
+        return repository.load_sample_columns(s, version)
+
+
+def test_every_feasible_sample_is_within_threshold_and_valid(built) -> None:
+    url, version, summary = built
+    stats = summary["stats"]
+    assert stats["q_ratio_grid"]["n"] > 50
+    assert stats["max_fit_error"] <= 0.001
+    assert stats["n_invalid_from_surfaces"] == 0
+    cols = _columns(url, version)
+    feasible = np.asarray(cols["feasible"], bool)
+    table = _table(url, version)
+    h = np.asarray(cols["height"])[feasible]
+    w = np.asarray(cols["width"])[feasible]
+    refs = table.reference_points(h, w)
+    stored = np.stack([np.asarray(cols[f"ref_{a}"])[feasible] for a in "xyz"], 1)
+    assert np.abs(refs - stored).max() <= 0.001
+    configs = solve_configurations("allegro_right", h, w, refs)
+    assert configs.valid.all()
+    np.testing.assert_allclose(configs.q, np.asarray(cols["q_table"])[feasible])
+
+
+def test_region_lookup_agrees_with_the_partition(built) -> None:
+    url, version, _ = built
+    cols = _columns(url, version)
+    feasible = np.asarray(cols["feasible"], bool)
+    table = _table(url, version)
+    h = np.asarray(cols["height"])[feasible]
+    w = np.asarray(cols["width"])[feasible]
+    np.testing.assert_array_equal(table.region_of(h, w), np.asarray(cols["region"])[feasible])
+    assert table.feasible(h, w).all()
+    assert not table.feasible([0.099], [0.118]).any()  # a large box is ungraspable
+    assert not table.in_grid([0.5], [0.05]).any()
+
+
+def _db_digest(url: str) -> str:
+    factory = db.make_session_factory(db.make_engine(url))
+    with factory.begin() as s:
+        v = repository.active_version(s, "allegro_right")
+        cols = repository.load_sample_columns(s, v)
+        regions = [(r.index, r.coef_x, r.coef_y, r.coef_z) for r in repository.load_regions(s, v)]
+    payload = repr((v, {k: np.asarray(c).tolist() for k, c in sorted(cols.items())}, regions))
+    return hashlib.sha256(payload.encode()).hexdigest()
+
+
+def test_exception_mid_build_leaves_the_active_set(built, monkeypatch) -> None:
+    url, version, _ = built
+    before = _db_digest(url)
+    import offline.build as build_mod
+
+    def boom(*a, **k):
+        raise RuntimeError("disk on fire")
+
+    monkeypatch.setattr(build_mod, "partition", boom)
+    with pytest.raises(RuntimeError, match="disk on fire"):
+        run_build(_params(), url)
+    assert _db_digest(url) == before
+    factory = db.make_session_factory(db.make_engine(url))
+    with factory.begin() as s:
+        sets = repository.list_table_sets(s)
+        assert sets[-1].status == "failed"
+        assert repository.active_version(s, "allegro_right") == version
+        assert repository.running_job(s) is None
+
+
+def test_sigkill_mid_build_leaves_the_active_set_and_a_rerun_succeeds(built, tmp_path) -> None:
+    url, version, _ = built
+    before = _db_digest(url)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "offline",
+            "build",
+            "--database-url",
+            url,
+            "--resolution",
+            "0.002",
+            "--workers",
+            "1",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    factory = db.make_session_factory(db.make_engine(url))
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:  # wait until it is sweeping
+        with factory.begin() as s:
+            job = repository.running_job(s)
+            if job is not None and job.progress > 0.05:
+                break
+        time.sleep(0.2)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert _db_digest(url) == before
+    with factory.begin() as s:
+        from datetime import timedelta
+
+        dead = repository.mark_stale_jobs_failed(s, timedelta(seconds=0))
+        assert dead
+    new_version, _ = run_build(_params(), url)
+    assert new_version > version
+    with factory.begin() as s:
+        assert repository.active_version(s, "allegro_right") == new_version
+        repository.activate(s, "allegro_right", version)  # rollback for the other tests
+
+
+def test_report_files_show_real_content(built, tmp_path: Path) -> None:
+    url, version, _ = built
+    files = write_report(url, version, str(tmp_path))
+    names = {f.name for f in files}
+    assert {
+        "fig7_reference_point.png",
+        "fig8_regions.png",
+        "fig9_quality.png",
+        "summary.json",
+    } <= names
+    import json
+
+    import matplotlib.image as mpimg
+
+    for f in files:
+        if f.suffix == ".png":
+            img = mpimg.imread(f)
+            assert img.shape[0] > 200 and img.std() > 0.05  # not blank
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["n_regions"] == len(summary["regions"]) > 0
+    assert summary["stats"]["q_ratio_grid"]["median"] > 0.95
