@@ -46,18 +46,17 @@ def _wrap(a: float) -> float:
 @njit(cache=True)
 def _flex_sum(lengths: FloatArray, phi: float) -> tuple[float, float, float, float]:
     """Equal-flexion tip (x, z) in the first flexion frame and its derivative in phi."""
-    x = 0.0
-    z = 0.0
-    dx = 0.0
-    dz = 0.0
-    for k in range(1, 4):
-        s = math.sin(k * phi)
-        c = math.cos(k * phi)
-        length = lengths[k]
-        x += length * s
-        z += length * c
-        dx += k * length * c
-        dz -= k * length * s
+    s1 = math.sin(phi)
+    c1 = math.cos(phi)
+    s2 = 2.0 * s1 * c1  # multiple-angle identities: one sin/cos pair per evaluation
+    c2 = c1 * c1 - s1 * s1
+    s3 = s1 * (3.0 - 4.0 * s1 * s1)
+    c3 = c1 * (4.0 * c1 * c1 - 3.0)
+    l1, l2, l3 = lengths[1], lengths[2], lengths[3]
+    x = l1 * s1 + l2 * s2 + l3 * s3
+    z = l1 * c1 + l2 * c2 + l3 * c3
+    dx = l1 * c1 + 2.0 * l2 * c2 + 3.0 * l3 * c3
+    dz = -(l1 * s1 + 2.0 * l2 * s2 + 3.0 * l3 * s3)
     return x, z, dx, dz
 
 
@@ -78,7 +77,7 @@ def flex_from_distance(hand: HandArrays, f: int, distance: float) -> tuple[bool,
     phi = table_phi[i] + t * (table_phi[i + 1] - table_phi[i])
     c = hand.flex_centre[f]
     lengths = hand.finger_len[f]
-    for _ in range(4):
+    for _ in range(3):  # from ~1e-6 rad: 1e-12 after one step, round-off after two
         x, z, dx, dz = _flex_sum(lengths, phi)
         g = (x - c[0]) ** 2 + c[1] ** 2 + (z - c[2]) ** 2 - distance * distance
         dg = 2.0 * ((x - c[0]) * dx + (z - c[2]) * dz)
@@ -120,20 +119,23 @@ def wrist_rotation(th4: float, th5: float, base: FloatArray, out: FloatArray) ->
     """R = Ry(Θ_H-4)·Rx(Θ_H-5)·R0, R0 = ``base`` (the palm's axes in O at zero angles)."""
     c4, s4 = math.cos(th4), math.sin(th4)
     c5, s5 = math.cos(th5), math.sin(th5)
-    m = np.array([[c4, s4 * s5, s4 * c5], [0.0, c5, -s5], [-s4, c4 * s5, c4 * c5]])
+    m = ((c4, s4 * s5, s4 * c5), (0.0, c5, -s5), (-s4, c4 * s5, c4 * c5))
     for i in range(3):
         for j in range(3):
-            out[i, j] = m[i, 0] * base[0, j] + m[i, 1] * base[1, j] + m[i, 2] * base[2, j]
+            out[i, j] = m[i][0] * base[0, j] + m[i][1] * base[1, j] + m[i][2] * base[2, j]
 
 
 @njit(cache=True)
 def _thumb_residual(
-    geom: FloatArray, a: float, rho2: float, phi: float
+    geom: FloatArray, a: float, rho2: float, s1: float, c1: float
 ) -> tuple[bool, float, float, float, float]:
-    """Thumb equation F(phi) and F'(phi), with gx·sin Θ13 (s) and the tip's z offset."""
+    """Thumb equation F and dF/dphi at the flexion with sine s1 and cosine c1.
+
+    Also returns gx·sin Θ13 (s) and the tip's offset along the roll axis (gz).
+    """
     l13, l14, l15 = geom[4], geom[5], geom[6]
-    s1, c1 = math.sin(phi), math.cos(phi)
-    s2, c2 = math.sin(2 * phi), math.cos(2 * phi)
+    s2 = 2.0 * s1 * c1
+    c2 = c1 * c1 - s1 * s1
     gx = l14 * s1 + l15 * s2
     gz = l13 + l14 * c1 + l15 * c2
     dgx = l14 * c1 + 2 * l15 * c2
@@ -147,6 +149,13 @@ def _thumb_residual(
     yy = geom[2] + s
     zz = geom[3] + gz
     return True, yy * yy + zz * zz - rho2, 2 * yy * ds + 2 * zz * dgz, s, gz
+
+
+@njit(cache=True)
+def _thumb_at(
+    geom: FloatArray, a: float, rho2: float, phi: float
+) -> tuple[bool, float, float, float, float]:
+    return _thumb_residual(geom, a, rho2, math.sin(phi), math.cos(phi))
 
 
 @njit(cache=True)
@@ -172,10 +181,16 @@ def thumb_ik(
     out12 = 0.0
     out13 = 0.0
     outphi = 0.0
-    ok_prev, f_prev, _, _, _ = _thumb_residual(geom, a, rho2, lo)
+    # the scan steps sin/cos by angle addition: one rotation instead of two calls per cell
+    sd = math.sin(step)
+    cd = math.cos(step)
+    sp = math.sin(lo)
+    cp = math.cos(lo)
+    ok_prev, f_prev, _, _, _ = _thumb_residual(geom, a, rho2, sp, cp)
     for i in range(1, THUMB_SCAN + 1):
         x1 = lo + i * step
-        ok1, f1, _, _, _ = _thumb_residual(geom, a, rho2, x1)
+        sp, cp = sp * cd + cp * sd, cp * cd - sp * sd
+        ok1, f1, _, _, _ = _thumb_residual(geom, a, rho2, sp, cp)
         if ok_prev and ok1 and f_prev * f1 <= 0.0:
             xa, fa, xb, fb = x1 - step, f_prev, x1, f1
             side = 0
@@ -184,10 +199,10 @@ def thumb_ik(
                 if fb == fa:
                     break
                 x = xb - fb * (xb - xa) / (fb - fa)
-                okx, fx, _, _, _ = _thumb_residual(geom, a, rho2, x)
+                okx, fx, _, _, _ = _thumb_at(geom, a, rho2, x)
                 if not okx:
                     x = 0.5 * (xa + xb)
-                    okx, fx, _, _, _ = _thumb_residual(geom, a, rho2, x)
+                    okx, fx, _, _, _ = _thumb_at(geom, a, rho2, x)
                     if not okx:
                         break
                 if abs(fx) < 1e-15 or abs(xb - xa) < 1e-13:
@@ -199,7 +214,7 @@ def thumb_ik(
                     fa = fa * 0.5 if side == 1 else fa
                     side = 1
                 xb, fb = x, fx
-            okx, fx, _, s, gz = _thumb_residual(geom, a, rho2, x)
+            okx, fx, _, s, gz = _thumb_at(geom, a, rho2, x)
             if okx and abs(fx) < 1e-10:
                 gx = geom[5] * math.sin(x) + geom[6] * math.sin(2 * x)
                 q13 = math.atan2(s / gx, a / gx)
@@ -217,6 +232,29 @@ def thumb_ik(
                     out12, out13, outphi = q12, q13, x
         ok_prev, f_prev = ok1, f1
     return best_q >= 0.0, out12, out13, outphi
+
+
+@njit(cache=True)
+def hand_scratch_rot(
+    a: FloatArray, b: FloatArray
+) -> tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]:
+    """a @ b for 3x3 matrices, as nested tuples (no allocation)."""
+    r0 = (
+        a[0, 0] * b[0, 0] + a[0, 1] * b[1, 0] + a[0, 2] * b[2, 0],
+        a[0, 0] * b[0, 1] + a[0, 1] * b[1, 1] + a[0, 2] * b[2, 1],
+        a[0, 0] * b[0, 2] + a[0, 1] * b[1, 2] + a[0, 2] * b[2, 2],
+    )
+    r1 = (
+        a[1, 0] * b[0, 0] + a[1, 1] * b[1, 0] + a[1, 2] * b[2, 0],
+        a[1, 0] * b[0, 1] + a[1, 1] * b[1, 1] + a[1, 2] * b[2, 1],
+        a[1, 0] * b[0, 2] + a[1, 1] * b[1, 2] + a[1, 2] * b[2, 2],
+    )
+    r2 = (
+        a[2, 0] * b[0, 0] + a[2, 1] * b[1, 0] + a[2, 2] * b[2, 0],
+        a[2, 0] * b[0, 1] + a[2, 1] * b[1, 1] + a[2, 2] * b[2, 1],
+        a[2, 0] * b[0, 2] + a[2, 1] * b[1, 2] + a[2, 2] * b[2, 2],
+    )
+    return (r0, r1, r2)
 
 
 @njit(cache=True)
@@ -238,25 +276,23 @@ def finger_on_face(
     base_rot = hand.finger_base_rot[f]
     base_pos = hand.finger_base_pos[f]
     l0 = hand.finger_len[f, 0]
-    rf = np.empty((3, 3))
-    pb = np.empty(3)
-    for i in range(3):
-        pb[i] = wrist_pos[i]
-        for j in range(3):
-            pb[i] += wrist_rot[i, j] * base_pos[j]
-            acc = 0.0
-            for m in range(3):
-                acc += wrist_rot[i, m] * base_rot[m, j]
-            rf[i, j] = acc
-    ny = rf[1, 1]
+    rf = hand_scratch_rot(wrist_rot, base_rot)
+    pb0 = wrist_pos[0] + wrist_rot[0, 0] * base_pos[0] + wrist_rot[0, 1] * base_pos[1]
+    pb0 += wrist_rot[0, 2] * base_pos[2]
+    pb1 = wrist_pos[1] + wrist_rot[1, 0] * base_pos[0] + wrist_rot[1, 1] * base_pos[1]
+    pb1 += wrist_rot[1, 2] * base_pos[2]
+    pb2 = wrist_pos[2] + wrist_rot[2, 0] * base_pos[0] + wrist_rot[2, 1] * base_pos[1]
+    pb2 += wrist_rot[2, 2] * base_pos[2]
+    pb = (pb0, pb1, pb2)
+    ny = rf[1][1]
     if abs(ny) < 1e-9:
         return False
-    y = pb[1] - (rf[0, 1] * (face_x - pb[0]) + rf[2, 1] * (0.0 - pb[2])) / ny
-    d0 = face_x - (pb[0] + rf[0, 2] * l0)
-    d1 = y - (pb[1] + rf[1, 2] * l0)
-    d2 = 0.0 - (pb[2] + rf[2, 2] * l0)
-    ux = rf[0, 0] * d0 + rf[1, 0] * d1 + rf[2, 0] * d2
-    uz = rf[0, 2] * d0 + rf[1, 2] * d1 + rf[2, 2] * d2
+    y = pb[1] - (rf[0][1] * (face_x - pb[0]) + rf[2][1] * (0.0 - pb[2])) / ny
+    d0 = face_x - (pb[0] + rf[0][2] * l0)
+    d1 = y - (pb[1] + rf[1][2] * l0)
+    d2 = 0.0 - (pb[2] + rf[2][2] * l0)
+    ux = rf[0][0] * d0 + rf[1][0] * d1 + rf[2][0] * d2
+    uz = rf[0][2] * d0 + rf[1][2] * d1 + rf[2][2] * d2
     ok, phi = flex_from_distance(hand, f, math.hypot(ux, uz))
     if not ok:
         return False

@@ -161,6 +161,12 @@ def allowed_height(
             cz += wrist_rot[2, i] * c_palm
         cx += wrist_pos[0]
         cz += wrist_pos[2]
+        # cull by the bounding sphere: wholly beside the column, or above the best so far
+        radius = math.sqrt(
+            hand.box_half[b, 0] ** 2 + hand.box_half[b, 1] ** 2 + hand.box_half[b, 2] ** 2
+        )
+        if abs(cx) - radius > half_width or cz - radius >= best:
+            continue
         for e in range(3):  # object-frame x and z of each half edge of the box
             dx = 0.0
             dz = 0.0

@@ -28,6 +28,7 @@ from service.core.ik import (
     WANG,
     WPOS,
     WROT,
+    _flex_sum,
     finger_on_face,
     flex_from_distance,
     thumb_ik,
@@ -42,6 +43,11 @@ from service.core.kernels import (
     tip_quality,
 )
 from service.core.structure import FloatArray, HandArrays
+
+
+@njit(cache=True)
+def sum_row(m: FloatArray, i: int, v: FloatArray) -> float:
+    return m[i, 0] * v[0] + m[i, 1] * v[1] + m[i, 2] * v[2]
 
 
 @njit(cache=True)
@@ -91,11 +97,21 @@ def solve_one(
     q[mq[1]] = phi
     q[mq[2]] = phi
     q[mq[3]] = phi
-    link_poses(q, hand, rot, pos, work)
-    tip_m = hand.tip_link[2]
-    # (iii) wrist orientation from P_M-S|Θ=0 - P_T-C, expressed in O's axes by R0 = Ry(π/2)
-    d_palm = pos[tip_m] - hand.thumb_pos
-    v0 = hand.wrist_base @ d_palm
+    # P_M-S in the palm straight from the equal-flexion sum (no full FK needed yet)
+    x, z, _, _ = _flex_sum(hand.finger_len[2], phi)
+    l0 = hand.finger_len[2, 0]
+    base_rot = hand.finger_base_rot[2]
+    d_palm = np.empty(3)
+    for i in range(3):
+        d_palm[i] = (
+            hand.finger_base_pos[2, i]
+            + base_rot[i, 0] * x
+            + base_rot[i, 2] * (z + l0)
+            - hand.thumb_pos[i]
+        )
+    v0 = np.empty(3)
+    for i in range(3):  # R0 @ d_palm, by hand: numba's @ goes through BLAS, slow at 3x3
+        v0[i] = sum_row(hand.wrist_base, i, d_palm)
     ok, th4, th5 = wrist_angles(v0, v)
     if not ok:
         _fail(out, NO_WRIST_ORIENTATION)
@@ -166,14 +182,11 @@ def _score(
     for f in range(4):
         k = hand.tip_link[f]
         sign = 1.0 if f == 0 else -1.0  # contact normal: +x for the thumb, -x for the others
-        n_tip = np.zeros(3)
-        for j in range(3):
-            acc = 0.0
-            for m in range(3):
-                acc += wr[0, m] * rot[k, m, j]
-            n_tip[j] = sign * acc
-        th11 = math.atan2(n_tip[2], n_tip[0])
-        th12 = math.asin(min(1.0, max(-1.0, n_tip[1])))
+        n0 = sign * (wr[0, 0] * rot[k, 0, 0] + wr[0, 1] * rot[k, 1, 0] + wr[0, 2] * rot[k, 2, 0])
+        n1 = sign * (wr[0, 0] * rot[k, 0, 1] + wr[0, 1] * rot[k, 1, 1] + wr[0, 2] * rot[k, 2, 1])
+        n2 = sign * (wr[0, 0] * rot[k, 0, 2] + wr[0, 1] * rot[k, 1, 2] + wr[0, 2] * rot[k, 2, 2])
+        th11 = math.atan2(n2, n0)
+        th12 = math.asin(min(1.0, max(-1.0, n1)))
         out[TANG + 2 * f] = th11
         out[TANG + 2 * f + 1] = th12
         for i, angle in ((0, th11), (1, th12)):
