@@ -47,6 +47,7 @@ class BuildParams:
     quality: QualityParams = field(default_factory=QualityParams)
     search: SearchParams = field(default_factory=SearchParams)
     threshold: float = 0.001  # m: the fit error allowed at every sample
+    height_margin: float = 0.0005  # m: extra free height asked of every sample (offline/sweep)
     workers: int | None = None
     off_grid_samples: int = 200
 
@@ -58,6 +59,7 @@ class BuildParams:
             "quality": self.quality.as_dict(),
             "search": self.search.as_dict(),
             "threshold": self.threshold,
+            "height_margin": self.height_margin,
             "workers": self.workers,
             "off_grid_samples": self.off_grid_samples,
         }
@@ -123,14 +125,25 @@ def region_rows(grid: GridSpec, part: PartitionResult) -> list[dict[str, Any]]:
 
 
 def domain_of(sw: SweepResult) -> dict[str, Any]:
+    """The feasible samples: per width column, the runs [first, count] of feasible heights."""
     heights = sw.grid.heights
     lo: list[float | None] = []
     hi: list[float | None] = []
+    runs: list[list[list[int]]] = []
     for j in range(sw.valid.shape[1]):
-        rows = np.flatnonzero(sw.valid[:, j])
+        col = sw.valid[:, j]
+        rows = np.flatnonzero(col)
         lo.append(float(heights[rows[0]]) if rows.size else None)
         hi.append(float(heights[rows[-1]]) if rows.size else None)
-    return {"widths": sw.grid.widths.tolist(), "height_lo": lo, "height_hi": hi}
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], col.astype(int), [0]])))
+        runs.append([[int(a), int(b - a)] for a, b in zip(edges[::2], edges[1::2], strict=True)])
+    return {
+        "heights": heights.tolist(),
+        "widths": sw.grid.widths.tolist(),
+        "height_lo": lo,
+        "height_hi": hi,
+        "runs": runs,
+    }
 
 
 class JobReporter:
@@ -212,6 +225,7 @@ def _build_and_publish(
         params.search,
         workers=params.workers,
         progress=lambda done, total: report(0.8 * done / total, f"swept {done}/{total} widths"),
+        height_margin=params.height_margin,
     )
     timings["sweep_s"] = time.perf_counter() - t0
     t1 = time.perf_counter()

@@ -36,6 +36,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
         grid=grid,
         quality=quality,
         threshold=args.threshold,
+        height_margin=args.height_margin,
         workers=args.workers,
         off_grid_samples=args.off_grid_samples,
     )
@@ -105,6 +106,7 @@ def add_table_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore
     build.add_argument("--width-min", type=float, default=0.001)
     build.add_argument("--width-max", type=float, default=0.200)
     build.add_argument("--threshold", type=float, default=0.001, help="fit error limit, m")
+    build.add_argument("--height-margin", type=float, default=0.0005, help="m, see docs")
     build.add_argument("--workers", type=int, default=None, help="processes (default: cores)")
     build.add_argument("--joint-decay", type=float, default=QualityParams.joint_decay)
     build.add_argument("--tip-decay", type=float, default=QualityParams.tip_decay)

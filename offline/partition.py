@@ -89,7 +89,7 @@ def partition(
         ref = optimal_ref[i0 : i1 + 1, j0 : j1 + 1][mask]
         coef, pred = _fit(h, w, ref)
         err = np.abs(pred - ref)
-        configs = solve_configurations(hand, h, w, pred, quality)
+        configs = solve_configurations(hand, h + result.height_margin, w, pred, quality)
         ok = configs.valid
         can_cut = (i1 - i0 + 1 >= MIN_CELLS or j1 - j0 + 1 >= MIN_CELLS) and (
             len(regions) + len(stack) < max_regions

@@ -6,6 +6,10 @@ optimum follows one continuous branch and the surfaces fit it. Feasibility is mo
 height (a configuration that leaves h' free inside the hand leaves every h < h' free), so a
 column stops after ``stop_after`` consecutive infeasible heights; the rest are stored as
 pruned. Tasks run on a ``concurrent.futures`` executor; results do not depend on it.
+
+``height_margin`` asks every sample for that much more free height than its grid height, so
+that sizes between grid samples, whose P_T-C the surfaces interpolate, still fit where the
+optimum sits on the height constraint (the paper's part 2).
 """
 
 from __future__ import annotations
@@ -111,6 +115,7 @@ class SweepResult:
     rows: np.ndarray  # (n_h, n_w, ROW)
     evaluations: np.ndarray  # (n_h, n_w)
     valid: np.ndarray  # (n_h, n_w) bool: the feasible samples
+    height_margin: float = 0.0  # m: extra free height each sample was solved for
 
     @property
     def heights(self) -> np.ndarray:
@@ -130,11 +135,12 @@ def sweep(
     workers: int | None = None,
     progress: Callable[[int, int], None] | None = None,
     stop_after: int = 3,
+    height_margin: float = 0.0,
 ) -> SweepResult:
     """Solve every grid sample; ``progress(done, total)`` is called per finished column."""
     quality = quality or QualityParams()
     search = search or SearchParams()
-    heights = grid.heights
+    heights = grid.heights + height_margin
     widths = grid.widths
     rows = np.empty((heights.size, widths.size, ik.ROW))
     evals = np.zeros((heights.size, widths.size), dtype=np.int64)
@@ -167,4 +173,4 @@ def sweep(
     finally:
         if own:
             pool.shutdown(cancel_futures=True)
-    return SweepResult(grid, rows, evals, valid)
+    return SweepResult(grid, rows, evals, valid, height_margin)

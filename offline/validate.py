@@ -11,7 +11,7 @@ from offline.sweep import SweepResult
 from service.core.quality import QualityParams
 from service.core.search import SearchParams, optimal_configurations
 from service.core.solver import solve_configurations
-from service.core.tables import GraspTable
+from service.core.tables import GraspTable, table_configurations
 
 
 def ratio_stats(q_table: np.ndarray, q_opt: np.ndarray) -> dict[str, Any]:
@@ -63,10 +63,14 @@ def off_grid_stats(
     w = np.array(w_list[:n])
     if h.size == 0:
         return {"n": 0}
-    configs = solve_configurations(table.hand, h, w, table.reference_points(h, w), quality)
+    raw = solve_configurations(table.hand, h, w, table.reference_points(h, w), quality)
+    served, refined = table_configurations(table, h, w)
     opt = optimal_configurations(table.hand, h, w, quality, search).configurations
     q_opt = np.where(opt.valid, opt.q, np.nan)
-    stats = ratio_stats(np.where(configs.valid, configs.q, 0.0), q_opt)
-    stats["table_valid_fraction"] = float(configs.valid.mean())
+    stats = ratio_stats(np.where(served.valid, served.q, 0.0), q_opt)
+    stats["surfaces_only"] = ratio_stats(np.where(raw.valid, raw.q, 0.0), q_opt)
+    stats["table_valid_fraction"] = float(served.valid.mean())
+    stats["surfaces_only_valid_fraction"] = float(raw.valid.mean())
+    stats["refined_fraction"] = float(refined.mean())
     stats["optimal_valid_fraction"] = float(opt.valid.mean())
     return stats

@@ -28,12 +28,21 @@ class QuadraticSurface:
     def fit(self, X: object, y: object) -> QuadraticSurface:
         x = np.asarray(X, dtype=float).reshape(-1, 2)
         a = design_matrix(x[:, 0], x[:, 1])
+        # A term the samples cannot identify (a region one or two grid lines thin) is held at
+        # zero rather than left to the minimum-norm solution, which would extrapolate wildly
+        # between the grid lines.
+        n_h = np.unique(x[:, 0]).size
+        n_w = np.unique(x[:, 1]).size
+        keep = np.array([n_h >= 3, n_w >= 3, n_h >= 2 and n_w >= 2, n_h >= 2, n_w >= 2, True])
         # Heights and widths are ~0.1 m, so h² columns are ~1e-2 of the constant: scale the
         # columns before solving to keep the least-squares problem well conditioned.
-        scale = np.abs(a).max(axis=0)
+        scale = np.abs(a[:, keep]).max(axis=0)
         scale[scale == 0] = 1.0
-        coef, *_ = np.linalg.lstsq(a / scale, np.asarray(y, dtype=float), rcond=None)
-        self.coef_ = (coef.T / scale).T
+        target = np.asarray(y, dtype=float)
+        coef, *_ = np.linalg.lstsq(a[:, keep] / scale, target, rcond=None)
+        full = np.zeros((6, *target.shape[1:]))
+        full[keep] = (coef.T / scale).T
+        self.coef_ = full
         return self
 
     def predict(self, X: object) -> FloatArray:

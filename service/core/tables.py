@@ -13,6 +13,9 @@ from typing import Any
 
 import numpy as np
 
+from service.core.quality import QualityParams
+from service.core.search import SearchParams, optimal_configurations
+from service.core.solver import Configurations, check_sizes, solve_configurations
 from service.core.structure import FloatArray
 from service.core.surfaces import design_matrix
 
@@ -42,7 +45,7 @@ class GraspTable:
     hand: str
     grid: dict[str, list[float]]  # {"height": [min, max, step], "width": [min, max, step]}
     regions: list[RegionFit]
-    domain: dict[str, Any]  # {"widths": [...], "height_lo": [...|None], "height_hi": [...]}
+    domain: dict[str, Any]  # {"heights", "widths", "runs": [[[first, count], ...] per width]}
     quality: dict[str, float]
 
     def __post_init__(self) -> None:
@@ -51,14 +54,18 @@ class GraspTable:
             [r.bounds["height"] + r.bounds["width"] for r in fitted], dtype=float
         ).reshape(-1, 4)
         coefs = np.array([r.coefficients() for r in fitted]).reshape(-1, 6, 3)
-        lo = np.array([np.nan if v is None else v for v in self.domain["height_lo"]], float)
-        hi = np.array([np.nan if v is None else v for v in self.domain["height_hi"]], float)
+        heights = np.asarray(self.domain["heights"], dtype=float)
+        widths = np.asarray(self.domain["widths"], dtype=float)
+        mask = np.zeros((heights.size, widths.size), dtype=bool)
+        for j, runs in enumerate(self.domain["runs"]):
+            for first, count in runs:
+                mask[first : first + count, j] = True
         object.__setattr__(self, "_bounds", bounds)
         object.__setattr__(self, "_coefs", coefs)
         object.__setattr__(self, "_index", np.array([r.index for r in fitted], dtype=np.int64))
-        object.__setattr__(self, "_widths", np.asarray(self.domain["widths"], dtype=float))
-        object.__setattr__(self, "_lo", lo)
-        object.__setattr__(self, "_hi", hi)
+        object.__setattr__(self, "_heights", heights)
+        object.__setattr__(self, "_widths", widths)
+        object.__setattr__(self, "_mask", mask)
 
     @classmethod
     def from_store(cls, table_set: Any, region_rows: list[Any]) -> GraspTable:
@@ -93,17 +100,14 @@ class GraspTable:
         return (h >= h0 - tol) & (h <= h1 + tol) & (w >= w0 - tol) & (w <= w1 + tol)
 
     def feasible(self, heights: object, widths: object) -> np.ndarray:
-        """Inside the graspable domain: both neighbouring grid widths admit this height."""
-        h = np.asarray(heights, dtype=float)
-        w = np.asarray(widths, dtype=float)
-        widths_ = self._widths  # type: ignore[attr-defined]
-        n = widths_.size
-        j1 = np.clip(np.searchsorted(widths_, w - 1e-12), 0, n - 1)
-        j0 = np.clip(np.where(np.isclose(widths_[j1], w, rtol=0, atol=1e-12), j1, j1 - 1), 0, n - 1)
-        lo = np.fmax(self._lo[j0], self._lo[j1])  # type: ignore[attr-defined]
-        hi = np.fmin(self._hi[j0], self._hi[j1])  # type: ignore[attr-defined]
-        both = np.isfinite(self._hi[j0]) & np.isfinite(self._hi[j1])  # type: ignore[attr-defined]
-        return self.in_grid(h, w) & both & (h >= lo - 1e-12) & (h <= hi + 1e-12)
+        """Inside the graspable domain: the grid samples at the corners of its cell are."""
+        h = np.atleast_1d(np.asarray(heights, dtype=float))
+        w = np.atleast_1d(np.asarray(widths, dtype=float))
+        i0, i1 = _cell(self._heights, h)  # type: ignore[attr-defined]
+        j0, j1 = _cell(self._widths, w)  # type: ignore[attr-defined]
+        m = self._mask  # type: ignore[attr-defined]
+        corners = m[i0, j0] & m[i0, j1] & m[i1, j0] & m[i1, j1]
+        return self.in_grid(h, w) & corners
 
     def region_of(self, heights: object, widths: object) -> np.ndarray:
         """Index of the fitted region holding each size, -1 where none does."""
@@ -128,3 +132,43 @@ class GraspTable:
         if ok.any():
             out[ok] = np.einsum("nk,nkc->nc", a[ok], self._coefs[slot[ok]])  # type: ignore[attr-defined,arg-type]
         return out
+
+
+def _cell(axis: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of the grid points below and above x (equal when x is on the grid)."""
+    n = axis.size
+    tol = 1e-9  # m: a query on a grid point uses that point alone
+    above = np.clip(np.searchsorted(axis, x - tol), 0, n - 1)
+    on = np.abs(axis[above] - x) <= tol
+    below = np.where(on, above, np.clip(above - 1, 0, n - 1))
+    return below, above
+
+
+# A table point that misses validity does so by a hair (a joint a fraction of a degree past its
+# bound where the optimum sits on the bound, or a fraction of a millimetre of height): a short
+# greedy climb from it, with steps this small, finds a valid neighbour.
+REFINE_SEARCH = SearchParams(first_step=0.0005, last_step=0.0000625, max_evals=400)
+
+
+def table_configurations(
+    table: GraspTable, heights: object, widths: object
+) -> tuple[Configurations, np.ndarray]:
+    """The online answer: P_T-C from the surfaces, then steps (ii)–(vii).
+
+    Sizes whose table configuration is not valid are refined by a short greedy search
+    started at the table's P_T-C (no probe lattice); returns the configurations and the mask
+    of refined sizes.
+    """
+    h, w = check_sizes(heights, widths)
+    refs = table.reference_points(h, w)
+    quality = QualityParams.from_dict(table.quality)
+    configs = solve_configurations(table.hand, h, w, np.nan_to_num(refs), quality)
+    refine = ~configs.valid & np.isfinite(refs).all(axis=1)
+    if refine.any():
+        better = optimal_configurations(
+            table.hand, h[refine], w[refine], quality, REFINE_SEARCH, starts=refs[refine]
+        ).configurations
+        rows = configs.rows.copy()
+        rows[refine] = better.rows
+        configs = Configurations(h, w, rows)
+    return configs, refine

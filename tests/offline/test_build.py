@@ -172,3 +172,36 @@ def test_report_files_show_real_content(built, tmp_path: Path) -> None:
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["n_regions"] == len(summary["regions"]) > 0
     assert summary["stats"]["q_ratio_grid"]["median"] > 0.95
+
+
+def test_feasible_needs_every_corner_of_its_cell(built) -> None:
+    url, version, _ = built
+    table = _table(url, version)
+    heights = np.asarray(table.domain["heights"])
+    widths = np.asarray(table.domain["widths"])
+    mask = table._mask  # type: ignore[attr-defined]
+    i, j = np.argwhere(mask)[len(np.argwhere(mask)) // 2]
+    assert table.feasible([heights[i]], [widths[j]])[0]
+    mid_h = (heights[i] + heights[i + 1]) / 2
+    mid_w = (widths[j] + widths[j + 1]) / 2
+    corners = mask[i, j] & mask[i + 1, j] & mask[i, j + 1] & mask[i + 1, j + 1]
+    assert table.feasible([mid_h], [mid_w])[0] == corners
+
+
+def test_off_grid_table_answers_are_refined_when_needed(built) -> None:
+    from service.core.tables import table_configurations
+
+    url, version, summary = built
+    table = _table(url, version)
+    rng = np.random.default_rng(5)
+    h = rng.uniform(0.004, 0.1, 4000)
+    w = rng.uniform(0.016, 0.118, 4000)
+    keep = table.feasible(h, w)
+    h, w = h[keep][:150], w[keep][:150]
+    configs, refined = table_configurations(table, h, w)
+    raw = solve_configurations("allegro_right", h, w, table.reference_points(h, w))
+    np.testing.assert_array_equal(refined, ~raw.valid)
+    np.testing.assert_array_equal(configs.rows[~refined], raw.rows[~refined])
+    assert configs.valid.mean() >= raw.valid.mean()
+    assert configs.valid.mean() > 0.9
+    assert summary["stats"]["q_ratio_off_grid"]["table_valid_fraction"] > 0.85
