@@ -48,6 +48,7 @@ class BuildParams:
     search: SearchParams = field(default_factory=SearchParams)
     threshold: float = 0.001  # m: the fit error allowed at every sample
     height_margin: float = 0.0005  # m: extra free height asked of every sample (offline/sweep)
+    limit_margin: float = 0.0  # rad: the search keeps this far inside every range (offline/sweep)
     workers: int | None = None
     off_grid_samples: int = 200
 
@@ -60,6 +61,7 @@ class BuildParams:
             "search": self.search.as_dict(),
             "threshold": self.threshold,
             "height_margin": self.height_margin,
+            "limit_margin": self.limit_margin,
             "workers": self.workers,
             "off_grid_samples": self.off_grid_samples,
         }
@@ -112,6 +114,7 @@ def region_rows(grid: GridSpec, part: PartitionResult) -> list[dict[str, Any]]:
                     "width": [w[j0] - grid.width_step / 2, w[j1] + grid.width_step / 2],
                     "rows": [i0, i1],
                     "cols": [j0, j1],
+                    "part": r.part,
                 },
                 "coef_x": r.coef[:, 0],
                 "coef_y": r.coef[:, 1],
@@ -226,6 +229,7 @@ def _build_and_publish(
         workers=params.workers,
         progress=lambda done, total: report(0.8 * done / total, f"swept {done}/{total} widths"),
         height_margin=params.height_margin,
+        limit_margin=params.limit_margin,
     )
     timings["sweep_s"] = time.perf_counter() - t0
     t1 = time.perf_counter()
@@ -235,6 +239,7 @@ def _build_and_publish(
     t2 = time.perf_counter()
     regions = region_rows(params.grid, part)
     domain = domain_of(sw)
+    domain["part3_ceiling"] = [None if np.isnan(c) else float(c) for c in part.ceiling]
     stats = grid_stats(sw, part)
     stats["n_regions"] = len(regions)
     stats["evaluations"] = int(sw.evaluations.sum())
@@ -271,7 +276,11 @@ def _build_and_publish(
     timings["write_s"] = time.perf_counter() - t3
     timings["total_s"] = time.perf_counter() - t0
     report(0.99, "publishing", force=True)
-    description = {"method": "k-d bisection", "threshold": params.threshold, "cells": "rows/cols"}
+    description = {
+        "method": "parts 2/3 by the part-3 ceiling, then k-d bisection",
+        "threshold": params.threshold,
+        "ceiling": "domain.part3_ceiling",
+    }
     with factory.begin() as session:  # ready + pointer flip: one transaction
         repository.finish_table_set(session, version, stats, timings, domain, description)
         repository.activate(session, params.hand, version)

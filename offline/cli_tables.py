@@ -37,6 +37,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
         quality=quality,
         threshold=args.threshold,
         height_margin=args.height_margin,
+        limit_margin=args.limit_margin,
         workers=args.workers,
         off_grid_samples=args.off_grid_samples,
     )
@@ -107,6 +108,7 @@ def add_table_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore
     build.add_argument("--width-max", type=float, default=0.200)
     build.add_argument("--threshold", type=float, default=0.001, help="fit error limit, m")
     build.add_argument("--height-margin", type=float, default=0.0005, help="m, see docs")
+    build.add_argument("--limit-margin", type=float, default=0.0, help="rad, see docs")
     build.add_argument("--workers", type=int, default=None, help="processes (default: cores)")
     build.add_argument("--joint-decay", type=float, default=QualityParams.joint_decay)
     build.add_argument("--tip-decay", type=float, default=QualityParams.tip_decay)

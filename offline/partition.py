@@ -1,10 +1,15 @@
 """Step 2 of the paper: partition the feasible domain and fit W_x, W_y, W_z per region (§2.5).
 
 The paper splits the [height, width] plane "using the gradient method" until every sample is
-within the error threshold and every surface-given P_T-C yields a kinematic solution. Here the
-split is a k-d bisection: a rectangle whose fit fails either test is cut along the height or
-width line that most lowers its children's worst fit error, until the tests pass or a
-rectangle is too small to cut. Regions are explicit rectangles of grid cells.
+within the error threshold and every surface-given P_T-C yields a kinematic solution, and it
+observes two behaviours: below some height the optimum depends on the width alone (its part 3,
+the hand leaves more room than asked), above it the height constraint is active (part 2). The
+split here follows that: first the two parts, separated per grid width by the part-3 ceiling
+(the highest height whose optimum leaves slack), then within each part a k-d bisection: a
+rectangle whose fit fails either test is cut along the height or width line that most lowers
+its children's worst fit error (candidates: its quartiles and the line where P_T-C jumps most),
+until the tests pass or it is too small to cut. Regions are explicit rectangles of grid cells
+tagged with their part.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from service.core.solver import solve_configurations
 from service.core.surfaces import QuadraticSurface
 
 MIN_CELLS = 2  # a rectangle narrower than this along an axis is not cut along it
+SLACK = 1e-4  # m: free height beyond the asked one that marks an optimum of part 3
 
 
 @dataclass
@@ -32,6 +38,7 @@ class RegionResult:
     rms_error: np.ndarray  # (3,)
     n_samples: int
     n_invalid: int  # feasible samples whose surface P_T-C gives no valid configuration
+    part: int = 3  # the paper's part 3 (width-dominated) or 2 (height-dominated)
 
 
 @dataclass
@@ -41,6 +48,7 @@ class PartitionResult:
     reference: np.ndarray  # (n_h, n_w, 3) surface P_T-C at feasible samples (NaN elsewhere)
     q_table: np.ndarray  # (n_h, n_w) Q from the surfaces (NaN where not feasible)
     table_valid: np.ndarray  # (n_h, n_w) bool
+    ceiling: np.ndarray  # (n_w,) highest part-3 height per grid width, NaN where none
 
 
 def _fit(h: np.ndarray, w: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -74,52 +82,58 @@ def partition(
     q_table = np.full((n_h, n_w), np.nan)
     table_valid = np.zeros((n_h, n_w), dtype=bool)
     regions: list[RegionResult] = []
-    if not feasible.any():
-        return PartitionResult(regions, region_of, reference, q_table, table_valid)
-    rows_any = np.flatnonzero(feasible.any(axis=1))
-    cols_any = np.flatnonzero(feasible.any(axis=0))
-    stack = [(int(rows_any[0]), int(rows_any[-1]), int(cols_any[0]), int(cols_any[-1]))]
-    while stack:
-        i0, i1, j0, j1 = stack.pop()
-        mask = feasible[i0 : i1 + 1, j0 : j1 + 1]
-        if not mask.any():
+    slack = result.rows[..., 67] - (heights + result.height_margin)
+    part3 = feasible & (slack > SLACK)
+    ceiling = np.array(
+        [heights[part3[:, j], j].max() if part3[:, j].any() else np.nan for j in range(n_w)]
+    )
+    with np.errstate(invalid="ignore"):
+        below = heights <= ceiling[None, :]
+    parts = {3: feasible & below, 2: feasible & ~below}
+    for part, pmask in parts.items():
+        if not pmask.any():
             continue
-        h = heights[i0 : i1 + 1, j0 : j1 + 1][mask]
-        w = widths[i0 : i1 + 1, j0 : j1 + 1][mask]
-        ref = optimal_ref[i0 : i1 + 1, j0 : j1 + 1][mask]
-        coef, pred = _fit(h, w, ref)
-        err = np.abs(pred - ref)
-        configs = solve_configurations(hand, h + result.height_margin, w, pred, quality)
-        ok = configs.valid
-        can_cut = (i1 - i0 + 1 >= MIN_CELLS or j1 - j0 + 1 >= MIN_CELLS) and (
-            len(regions) + len(stack) < max_regions
-        )
-        if (err.max() > threshold or not ok.all()) and can_cut:
-            stack.extend(_best_cut(i0, i1, j0, j1, feasible, heights, widths, optimal_ref))
-            continue
-        index = len(regions)
-        sub = (slice(i0, i1 + 1), slice(j0, j1 + 1))
-        region_view = region_of[sub]
-        region_view[mask] = index
-        ref_view = reference[sub]
-        ref_view[mask] = pred
-        q_view = q_table[sub]
-        q_view[mask] = configs.q
-        valid_view = table_valid[sub]
-        valid_view[mask] = ok
-        regions.append(
-            RegionResult(
-                index=index,
-                rows=(i0, i1),
-                cols=(j0, j1),
-                coef=coef,
-                max_error=err.max(axis=0),
-                rms_error=np.sqrt((err**2).mean(axis=0)),
-                n_samples=int(mask.sum()),
-                n_invalid=int((~ok).sum()),
+        rows_any = np.flatnonzero(pmask.any(axis=1))
+        cols_any = np.flatnonzero(pmask.any(axis=0))
+        stack = [(int(rows_any[0]), int(rows_any[-1]), int(cols_any[0]), int(cols_any[-1]))]
+        while stack:
+            i0, i1, j0, j1 = stack.pop()
+            sub = (slice(i0, i1 + 1), slice(j0, j1 + 1))
+            mask = pmask[sub]
+            if not mask.any():
+                continue
+            h = heights[sub][mask]
+            w = widths[sub][mask]
+            ref = optimal_ref[sub][mask]
+            coef, pred = _fit(h, w, ref)
+            err = np.abs(pred - ref)
+            configs = solve_configurations(hand, h + result.height_margin, w, pred, quality)
+            ok = configs.valid
+            can_cut = (i1 - i0 + 1 >= MIN_CELLS or j1 - j0 + 1 >= MIN_CELLS) and (
+                len(regions) + len(stack) < max_regions
             )
-        )
-    return PartitionResult(regions, region_of, reference, q_table, table_valid)
+            if (err.max() > threshold or not ok.all()) and can_cut:
+                stack.extend(_best_cut(i0, i1, j0, j1, pmask, heights, widths, optimal_ref))
+                continue
+            index = len(regions)
+            region_of[sub][mask] = index
+            reference[sub][mask] = pred
+            q_table[sub][mask] = configs.q
+            table_valid[sub][mask] = ok
+            regions.append(
+                RegionResult(
+                    index=index,
+                    rows=(i0, i1),
+                    cols=(j0, j1),
+                    coef=coef,
+                    max_error=err.max(axis=0),
+                    rms_error=np.sqrt((err**2).mean(axis=0)),
+                    n_samples=int(mask.sum()),
+                    n_invalid=int((~ok).sum()),
+                    part=part,
+                )
+            )
+    return PartitionResult(regions, region_of, reference, q_table, table_valid, ceiling)
 
 
 def _best_cut(

@@ -9,7 +9,9 @@ pruned. Tasks run on a ``concurrent.futures`` executor; results do not depend on
 
 ``height_margin`` asks every sample for that much more free height than its grid height, so
 that sizes between grid samples, whose P_T-C the surfaces interpolate, still fit where the
-optimum sits on the height constraint (the paper's part 2).
+optimum sits on the height constraint (the paper's part 2). ``limit_margin`` likewise has the
+search work in joint and fingertip ranges narrowed by that many radians (scores and validity
+are then taken against the true ranges), so optima keep clear of the bounds (off by default).
 """
 
 from __future__ import annotations
@@ -24,7 +26,8 @@ from offline.grid import GridSpec
 from service.core import ik
 from service.core.quality import QualityParams
 from service.core.search import SearchParams, optimal_configurations
-from service.core.structure import arrays_for
+from service.core.solver import solve_configurations
+from service.core.structure import arrays_for, with_limit_margin
 
 PRUNED = 7  # status of a sample not searched because lower heights were already infeasible
 WARM_FIRST_STEP = 0.001  # m: a warm start is within ~1 mm of the next optimum
@@ -39,14 +42,19 @@ class ColumnResult:
 
 
 def bottom_row_starts(
-    hand: str, widths: np.ndarray, height: float, quality: QualityParams, search: SearchParams
+    hand: str,
+    widths: np.ndarray,
+    height: float,
+    quality: QualityParams,
+    search: SearchParams,
+    limit_margin: float = 0.0,
 ) -> np.ndarray:
     """Optimal P_T-C (n_w, 3) along the lowest height, each width warm-started from the last.
 
     Chaining the columns' starting points keeps neighbouring columns on one branch of optima,
     so the surfaces do not have to follow jumps between local maxima; NaN where infeasible.
     """
-    arrays = arrays_for(hand)
+    arrays = with_limit_margin(arrays_for(hand), limit_margin)
     warm = replace(search, first_step=min(WARM_FIRST_STEP, search.first_step))
     out = np.full((widths.size, 3), np.nan)
     start: np.ndarray | None = None
@@ -73,8 +81,10 @@ def sweep_column(
     search: SearchParams,
     stop_after: int,
     first_start: np.ndarray | None = None,
+    limit_margin: float = 0.0,
 ) -> ColumnResult:
-    arrays = arrays_for(hand)
+    true_arrays = arrays_for(hand)
+    arrays = with_limit_margin(true_arrays, limit_margin)
     rows = np.full((heights.size, ik.ROW), np.nan)
     rows[:, ik.STATUS] = PRUNED
     rows[:, ik.QUAL : ik.QUAL + 4] = 0.0
@@ -95,6 +105,8 @@ def sweep_column(
                     res = fresh
                 res = replace(res, evaluations=res_evals)
         c = res.configurations
+        if limit_margin:  # score the optimum against the true ranges
+            c = solve_configurations(true_arrays, [h], [width], c.reference_points, quality)
         rows[i] = c.rows[0]
         evals[i] = res.evaluations[0]
         valid[i] = c.valid[0]
@@ -136,6 +148,7 @@ def sweep(
     progress: Callable[[int, int], None] | None = None,
     stop_after: int = 3,
     height_margin: float = 0.0,
+    limit_margin: float = 0.0,
 ) -> SweepResult:
     """Solve every grid sample; ``progress(done, total)`` is called per finished column."""
     quality = quality or QualityParams()
@@ -148,7 +161,7 @@ def sweep(
     own = executor is None
     pool = executor or ProcessPoolExecutor(max_workers=workers)
     try:
-        starts = bottom_row_starts(hand, widths, float(heights[0]), quality, search)
+        starts = bottom_row_starts(hand, widths, float(heights[0]), quality, search, limit_margin)
         futures = [
             pool.submit(
                 sweep_column,
@@ -160,6 +173,7 @@ def sweep(
                 search,
                 stop_after,
                 starts[j : j + 1],
+                limit_margin,
             )
             for j, w in enumerate(widths)
         ]

@@ -281,6 +281,22 @@ def _step_i_distances(arrays: HandArrays) -> FloatArray:
     return np.array([d_ms.min(), d_ms.max(), d_ts.min(), d_ts.max(), d_tm.max()])
 
 
+def with_limit_margin(arrays: HandArrays, margin: float) -> HandArrays:
+    """The same hand with every joint and fingertip range narrowed by ``margin`` at each end.
+
+    The offline search uses it so optima keep clear of the range bounds, where Q's kink
+    attracts them; surfaces fitted to such optima then stay inside the true ranges.
+    """
+    if margin == 0.0:
+        return arrays
+    limits = arrays.limits + np.array([margin, -margin])
+    constants = arrays.constants.copy()
+    constants[1:5] += np.array([margin, -margin, margin, -margin])
+    if (limits[:, 0] >= limits[:, 1]).any() or constants[1] >= constants[2]:
+        raise ValueError(f"limit margin {margin} rad leaves an empty range")
+    return arrays._replace(limits=limits, constants=constants)
+
+
 @lru_cache(maxsize=8)
 def arrays_for(name: str) -> HandArrays:
     """Cached kernels' view of a shipped hand."""

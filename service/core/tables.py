@@ -25,7 +25,7 @@ class RegionFit:
     """One region: its rectangle (metres) and the coefficients of W_x, W_y, W_z."""
 
     index: int
-    bounds: dict[str, list[float]]  # {"height": [lo, hi], "width": [lo, hi]}
+    bounds: dict[str, Any]  # {"height": [lo, hi], "width": [lo, hi], "part": 2 | 3, ...}
     coef_x: list[float]
     coef_y: list[float]
     coef_z: list[float]
@@ -51,8 +51,13 @@ class GraspTable:
     def __post_init__(self) -> None:
         fitted = [r for r in self.regions if r.coef_x]
         bounds = np.array(
-            [r.bounds["height"] + r.bounds["width"] for r in fitted], dtype=float
-        ).reshape(-1, 4)
+            [r.bounds["height"] + r.bounds["width"] + [r.bounds.get("part", 3)] for r in fitted],
+            dtype=float,
+        ).reshape(-1, 5)
+        ceiling = self.domain.get("part3_ceiling") or [None] * len(self.domain["widths"])
+        object.__setattr__(
+            self, "_ceiling", np.array([np.nan if c is None else c for c in ceiling], float)
+        )
         coefs = np.array([r.coefficients() for r in fitted]).reshape(-1, 6, 3)
         heights = np.asarray(self.domain["heights"], dtype=float)
         widths = np.asarray(self.domain["widths"], dtype=float)
@@ -114,7 +119,12 @@ class GraspTable:
         h = np.atleast_1d(np.asarray(heights, dtype=float))[:, None]
         w = np.atleast_1d(np.asarray(widths, dtype=float))[:, None]
         b = self._bounds  # type: ignore[attr-defined]
+        # the part (3 below the part-3 ceiling, 2 above) first, then the rectangle
+        with np.errstate(invalid="ignore"):
+            ceiling = np.interp(w[:, 0], self._widths, self._ceiling)  # type: ignore[attr-defined]
+            part = np.where(h[:, 0] <= ceiling + 1e-12, 3.0, 2.0)[:, None]
         inside = (h >= b[:, 0]) & (h < b[:, 1]) & (w >= b[:, 2]) & (w < b[:, 3])
+        inside &= part == b[:, 4]
         found = inside.any(axis=1)
         first = np.argmax(inside, axis=1)
         return np.where(found, self._index[first], -1)  # type: ignore[attr-defined]
