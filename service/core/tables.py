@@ -182,3 +182,30 @@ def table_configurations(
         rows[refine] = better.rows
         configs = Configurations(h, w, rows)
     return configs, refine
+
+
+def optimal_with_table(
+    table: GraspTable | None, hand: str, heights: object, widths: object, quality: QualityParams
+) -> Configurations:
+    """``method="optimal"``: the full search for each object, as the build runs it.
+
+    The build warm-starts each sample from its neighbour's optimum; a lone object has none, so
+    besides the cold search from step (i) the search is also started from the table's P_T-C
+    when a table covers the size. The better of the two (valid first, then higher Q) is kept.
+    """
+    h, w = check_sizes(heights, widths)
+    cold = optimal_configurations(hand, h, w, quality).configurations
+    if table is None:
+        return cold
+    refs = table.reference_points(h, w)
+    has = np.isfinite(refs).all(axis=1)
+    if not has.any():
+        return cold
+    warm = optimal_configurations(hand, h[has], w[has], quality, starts=refs[has]).configurations
+    rows = cold.rows.copy()
+    key_cold = cold.valid[has] * 2.0 + cold.q[has]
+    key_warm = warm.valid * 2.0 + warm.q
+    better = key_warm > key_cold
+    idx = np.flatnonzero(has)[better]
+    rows[idx] = warm.rows[better]
+    return Configurations(h, w, rows)

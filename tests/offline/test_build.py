@@ -205,3 +205,24 @@ def test_off_grid_table_answers_are_refined_when_needed(built) -> None:
     assert configs.valid.mean() >= raw.valid.mean()
     assert configs.valid.mean() > 0.9
     assert summary["stats"]["q_ratio_off_grid"]["table_valid_fraction"] > 0.85
+
+
+def test_optimal_with_table_is_never_worse_than_the_cold_search(built) -> None:
+    from service.core.quality import QualityParams
+    from service.core.search import optimal_configurations
+    from service.core.tables import optimal_with_table
+
+    url, version, _ = built
+    table = _table(url, version)
+    rng = np.random.default_rng(6)
+    h = rng.uniform(0.004, 0.1, 2000)
+    w = rng.uniform(0.016, 0.118, 2000)
+    keep = table.feasible(h, w)
+    h, w = h[keep][:30], w[keep][:30]
+    q = QualityParams()
+    best = optimal_with_table(table, "allegro_right", h, w, q)
+    cold = optimal_configurations("allegro_right", h, w, q).configurations
+    assert (best.valid >= cold.valid).all()
+    both = best.valid & cold.valid
+    assert (best.q[both] >= cold.q[both] - 1e-12).all()
+    assert best.valid.mean() >= 0.9
