@@ -56,11 +56,12 @@ COPY alembic.ini ./
 COPY migrations ./migrations
 
 # PATH is spelt out, since the local stand-in base sets no PATH of its own.
-# numba and matplotlib cache into /tmp: the image's own files are read-only for the user.
+# The compiled kernels are cached at image build time in /opt/numba-cache (readable by the
+# user), so a new container answers without 15 s of compiling; matplotlib caches into /tmp.
 ENV PATH=/opt/venv/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin \
     VIRTUAL_ENV=/opt/venv \
     PYTHONUNBUFFERED=1 \
-    NUMBA_CACHE_DIR=/tmp/numba-cache \
+    NUMBA_CACHE_DIR=/opt/numba-cache \
     MPLCONFIGDIR=/tmp/matplotlib \
     GRASP_DATABASE_URL=sqlite:////data/grasp.db \
     GRASP_HOST=0.0.0.0 \
@@ -73,7 +74,8 @@ COPY --from=deps /opt/venv /opt/venv
 COPY --from=wheel /wheels /tmp/wheels
 RUN /opt/venv/bin/pip install --no-cache-dir --no-deps --no-index /tmp/wheels/*.whl \
     && rm -rf /tmp/wheels \
-    && /opt/venv/bin/python -c "import service, offline"
+    && /opt/venv/bin/python -c "from service.core.search import optimal_configurations as o; o('allegro_right', [0.03], [0.05])" \
+    && chmod -R a+rX /opt/numba-cache
 
 USER 10001:10001
 VOLUME ["/data"]

@@ -12,6 +12,7 @@ import numpy as np
 from service.core.search import optimal_configurations
 from service.core.solver import solve_configurations
 from service.core.structure import arrays_for
+from service.core.tables import GraspTable, table_configurations
 
 
 def main() -> None:
@@ -47,6 +48,55 @@ def main() -> None:
     print(f"one optimal search (steps i+viii): median {np.median(times) * 1e3:.2f} ms")
     ratio = np.median(times) / (best / n)
     print(f"optimal search / one batch configuration: {ratio:,.0f}x")
+    table_path(np.median(times))
+
+
+def table_path(optimal_s: float) -> None:
+    """The online path end to end in process: region lookup, surfaces, steps (ii)-(vii)."""
+    import tempfile
+
+    from offline.build import BuildParams, run_build
+    from service.store import db, repository
+
+    with tempfile.TemporaryDirectory() as tmp:
+        url = f"sqlite:///{tmp}/grasp.db"
+        version, _ = run_build(BuildParams(), url)  # the default, paper's 1 mm grid
+        factory = db.make_session_factory(db.make_engine(url))
+        with factory.begin() as s:
+            table = GraspTable.from_store(
+                repository.get_table_set(s, version), repository.load_regions(s, version)
+            )
+    rng = np.random.default_rng(1)
+    h = rng.uniform(0.001, 0.2, 200_000)
+    w = rng.uniform(0.001, 0.2, 200_000)
+    keep = table.feasible(h, w)
+    h, w = h[keep][:20000], w[keep][:20000]
+    table_configurations(table, h[:2], w[:2])
+    times = []
+    for k in range(5000):
+        t0 = time.perf_counter()
+        table_configurations(table, h[k : k + 1], w[k : k + 1])
+        times.append(time.perf_counter() - t0)
+    med = float(np.median(times))
+    print(
+        f"one object by the table (lookup + surfaces + steps ii-vii, refinement when needed):"
+        f" median {med * 1e6:.1f} us, p99 {np.percentile(times, 99) * 1e6:.1f} us;"
+        f" optimal search / table = {optimal_s / med:,.0f}x"
+    )
+    t0 = time.perf_counter()
+    configs, refined = table_configurations(table, h, w)
+    dt = time.perf_counter() - t0
+    print(
+        f"batch of {h.size} feasible off-grid objects by the table: {h.size / dt:,.0f} grasps/s,"
+        f" {configs.valid.mean():.2%} valid, {refined.mean():.1%} refined"
+    )
+    t0 = time.perf_counter()
+    configs, _ = table_configurations(table, h, w, refine=False)
+    dt = time.perf_counter() - t0
+    print(
+        f"same batch without refinement: {h.size / dt:,.0f} grasps/s,"
+        f" {configs.valid.mean():.2%} valid"
+    )
 
 
 if __name__ == "__main__":

@@ -13,10 +13,12 @@ from typing import Any
 
 import numpy as np
 
+from service.core.ik import REF, ROW
+from service.core.lookup import table_solve_many
 from service.core.quality import QualityParams
 from service.core.search import SearchParams, optimal_configurations
-from service.core.solver import Configurations, check_sizes, solve_configurations
-from service.core.structure import FloatArray
+from service.core.solver import Configurations, check_sizes
+from service.core.structure import FloatArray, arrays_for
 from service.core.surfaces import design_matrix
 
 
@@ -71,6 +73,8 @@ class GraspTable:
         object.__setattr__(self, "_heights", heights)
         object.__setattr__(self, "_widths", widths)
         object.__setattr__(self, "_mask", mask)
+        decay = QualityParams.from_dict(self.quality).as_array()
+        object.__setattr__(self, "_decay", decay)
 
     @classmethod
     def from_store(cls, table_set: Any, region_rows: list[Any]) -> GraspTable:
@@ -157,31 +161,50 @@ def _cell(axis: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 # A table point that misses validity does so by a hair (a joint a fraction of a degree past its
 # bound where the optimum sits on the bound, or a fraction of a millimetre of height): a short
 # greedy climb from it, with steps this small, finds a valid neighbour.
-REFINE_SEARCH = SearchParams(first_step=0.0005, last_step=0.0000625, max_evals=400)
+REFINE_SEARCH = SearchParams(first_step=0.00025, last_step=0.0000625, max_evals=120)
 
 
 def table_configurations(
-    table: GraspTable, heights: object, widths: object
+    table: GraspTable, heights: object, widths: object, refine: bool = True
 ) -> tuple[Configurations, np.ndarray]:
-    """The online answer: P_T-C from the surfaces, then steps (ii)–(vii).
+    """The online answer: P_T-C from the surfaces, then steps (ii)–(vii), compiled in one call.
 
-    Sizes whose table configuration is not valid are refined by a short greedy search
-    started at the table's P_T-C (no probe lattice); returns the configurations and the mask
-    of refined sizes.
+    With ``refine``, sizes whose table configuration is not valid are refined by a short
+    greedy search started at the table's P_T-C (no probe lattice); returns the configurations
+    and the mask of refined sizes. Rows of sizes outside every region have status
+    ``NO_REGION``.
     """
     h, w = check_sizes(heights, widths)
-    refs = table.reference_points(h, w)
-    quality = QualityParams.from_dict(table.quality)
-    configs = solve_configurations(table.hand, h, w, np.nan_to_num(refs), quality)
-    refine = ~configs.valid & np.isfinite(refs).all(axis=1)
+    n = h.shape[0]
+    out = np.empty((n, ROW))
+    regions = np.empty(n, dtype=np.int64)
+    valid = np.empty(n, dtype=np.bool_)
+    table_solve_many(
+        h,
+        w,
+        table._bounds,  # type: ignore[attr-defined]
+        table._coefs,  # type: ignore[attr-defined]
+        table._index,  # type: ignore[attr-defined]
+        table._widths,  # type: ignore[attr-defined]
+        table._ceiling,  # type: ignore[attr-defined]
+        arrays_for(table.hand),
+        table._decay,  # type: ignore[attr-defined]
+        out,
+        regions,
+        valid,
+    )
+    refine = ~valid & (regions >= 0) & refine
     if refine.any():
         better = optimal_configurations(
-            table.hand, h[refine], w[refine], quality, REFINE_SEARCH, starts=refs[refine]
+            table.hand,
+            h[refine],
+            w[refine],
+            QualityParams.from_dict(table.quality),
+            REFINE_SEARCH,
+            starts=out[refine, REF : REF + 3],
         ).configurations
-        rows = configs.rows.copy()
-        rows[refine] = better.rows
-        configs = Configurations(h, w, rows)
-    return configs, refine
+        out[refine] = better.rows
+    return Configurations(h, w, out), refine
 
 
 def optimal_with_table(
