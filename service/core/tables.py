@@ -193,18 +193,18 @@ def table_configurations(
         regions,
         valid,
     )
-    refine = ~valid & (regions >= 0) & refine
-    if refine.any():
+    refined = ~valid & (regions >= 0) & refine
+    if refined.any():
         better = optimal_configurations(
             table.hand,
-            h[refine],
-            w[refine],
+            h[refined],
+            w[refined],
             QualityParams.from_dict(table.quality),
             REFINE_SEARCH,
-            starts=out[refine, REF : REF + 3],
+            starts=out[refined, REF : REF + 3],
         ).configurations
-        out[refine] = better.rows
-    return Configurations(h, w, out), refine
+        out[refined] = better.rows
+    return Configurations(h, w, out), refined
 
 
 def optimal_with_table(
