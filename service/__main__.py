@@ -1,0 +1,49 @@
+"""``python -m service``: migrate the store and serve (uvicorn, ``GRASP_*`` settings).
+
+On an empty store the first start migrates, starts the default build (``GRASP_BUILD_ON_START``)
+and answers 503 until its table set is active. With ``GRASP_WORKERS`` > 1 the store is
+migrated and the first build started once here, before the workers start.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import uvicorn
+
+from service.api.logs import configure_logging
+from service.settings import get_settings
+
+
+def main() -> None:
+    settings = get_settings()
+    configure_logging(settings.log_level)
+    common = {
+        "host": settings.host,
+        "port": settings.port,
+        "log_config": None,  # keep the JSON logging configured above
+        "access_log": False,  # the app logs requests itself when GRASP_ACCESS_LOG is set
+        "log_level": settings.log_level,
+    }
+    if settings.workers == 1:
+        from service.api.app import create_app
+
+        uvicorn.run(create_app(settings), **common)  # type: ignore[arg-type]
+        return
+    from service.api.metrics import Metrics
+    from service.api.state import AppState
+
+    # Once, before the workers: migrate and start the first build, so that workers starting
+    # together neither race on the migration nor start a build each.
+    AppState.start(settings, Metrics()).stop()
+    logging.getLogger("service").info("starting workers", extra={"workers": settings.workers})
+    uvicorn.run(
+        "service.api.app:app_from_environment",
+        factory=True,
+        workers=settings.workers,
+        **common,  # type: ignore[arg-type]
+    )
+
+
+if __name__ == "__main__":
+    main()

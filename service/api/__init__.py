@@ -1,0 +1,1 @@
+"""The HTTP layer: app factory, routers, schemas, errors, table cache and build runner."""

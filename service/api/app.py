@@ -1,0 +1,70 @@
+"""The app factory: ``create_app(settings)``; nothing happens at import.
+
+The lifespan migrates the store and loads the active table sets before the first request (see
+:mod:`service.api.state`); ``uvicorn --factory service.api.app:app_from_environment`` (what
+``python -m service`` runs with several workers) also sets up JSON logging.
+"""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+from fastapi.concurrency import run_in_threadpool
+
+from service.api import errors
+from service.api.fastlane import GraspFastLane
+from service.api.logs import configure_logging
+from service.api.metrics import Metrics, MetricsMiddleware
+from service.api.routers import admin, grasp, hands, ops, tables
+from service.api.state import AppState
+from service.settings import Settings, get_settings
+
+DESCRIPTION = """\
+Grasp configurations for multi-fingered hands by wrist-position parameterization
+(Suárez & Färber, IFAC 2006). SI units (metres, radians), quaternions `[x, y, z, w]`.
+
+Every error answers `{"error": code, "message": sentence, "field": name | null}` (schema
+`ErrorBody`): `invalid_json` 400; `invalid_body`, `missing`, `invalid_value`, `out_of_range`,
+`unknown_hand`, `ungraspable` 422; `unauthorized` 401; `admin_disabled` 403; `not_found` 404;
+`build_running`, `conflict` 409; `too_many_items` 413; `no_table` 503; `internal_error` 500.
+"""
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """The service's FastAPI app, configured by ``settings`` (default: the environment)."""
+    settings = settings or get_settings()
+    metrics = Metrics()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        state = await run_in_threadpool(AppState.start, settings, metrics)
+        app.state.grasp = state
+        try:
+            yield
+        finally:
+            await run_in_threadpool(state.stop)
+
+    app = FastAPI(
+        title="Grasp configuration service",
+        version="0.1.0",
+        description=DESCRIPTION,
+        lifespan=lifespan,
+        responses=errors.error_responses(400, 422, 500),
+    )
+    errors.install_handlers(app)
+    if settings.fast_lane:
+        app.add_middleware(GraspFastLane)
+    # Added last, so outermost: it times and counts the fast lane's answers too.
+    app.add_middleware(MetricsMiddleware, metrics=metrics, log_requests=settings.access_log)
+    for module in (grasp, hands, tables, admin, ops):
+        app.include_router(module.router)
+    return app
+
+
+def app_from_environment() -> FastAPI:
+    """Factory for ``uvicorn --factory``: settings from the environment, JSON logs."""
+    settings = get_settings()
+    configure_logging(settings.log_level)
+    return create_app(settings)

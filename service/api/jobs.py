@@ -1,0 +1,198 @@
+"""Build jobs run as separate processes: start, cancel, and notice the ones that died.
+
+The server creates the job row (``queued``) and spawns the builder, ``python -m offline build
+--job-id ...`` by default (``GRASP_BUILD_COMMAND``), in a session of its own, so a crashed or
+killed build never takes the server down and a server restart does not kill a build. The
+builder reports through its job row; the server only reads it, except when the process is
+gone while its job still says queued or running: then the job (and the table set it was
+writing) is failed. That is found two ways, each poll: our own child has exited (its exit
+code says how), or any job's heartbeat is older than ``GRASP_JOB_STALE_SECONDS`` (a builder
+started by another server or from the CLI).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import signal
+import subprocess
+import threading
+from datetime import timedelta
+from typing import Any
+
+from sqlalchemy.orm import Session, sessionmaker
+
+from service.api.metrics import Metrics
+from service.settings import Settings
+from service.store import repository
+from service.store.errors import TableSetImmutable
+from service.store.models import ACTIVE_JOB_STATES, BuildJob, JobState, TableSetStatus
+
+log = logging.getLogger("service.jobs")
+
+# Rebuild parameters → builder options (metres, except workers).
+_OPTIONS = {
+    "resolution": "--resolution",
+    "height_min": "--height-min",
+    "height_max": "--height-max",
+    "width_min": "--width-min",
+    "width_max": "--width-max",
+    "threshold": "--threshold",
+    "workers": "--workers",
+}
+
+
+def _exit_text(code: int) -> str:
+    if code < 0:
+        try:
+            name = signal.Signals(-code).name
+        except ValueError:
+            name = f"signal {-code}"
+        return f"the build process was killed by {name}"
+    return f"the build process exited with code {code} without finishing its job"
+
+
+class BuildRunner:
+    def __init__(self, settings: Settings, factory: sessionmaker[Session], metrics: Metrics):
+        self._settings = settings
+        self._factory = factory
+        self._metrics = metrics
+        self._procs: dict[str, subprocess.Popen[bytes]] = {}
+        self._cancelling: set[str] = set()
+        self._lock = threading.Lock()  # one start at a time
+        self._reap_lock = threading.Lock()  # the poller and cancel threads both reap
+        self.note: str | None = None  # the running build, in words, for 503 answers
+
+    # --- starting ------------------------------------------------------------------------
+
+    def build_params(self, hand: str, overrides: dict[str, Any]) -> dict[str, Any]:
+        params: dict[str, Any] = {"resolution": self._settings.build_resolution}
+        if self._settings.build_workers is not None:
+            params["workers"] = self._settings.build_workers
+        params.update({k: v for k, v in overrides.items() if v is not None and k in _OPTIONS})
+        return params
+
+    def command(self, job_id: str, hand: str, params: dict[str, Any]) -> list[str]:
+        cmd = [*self._settings.build_command, "--hand", hand, "--job-id", job_id]
+        cmd += ["--database-url", self._settings.database_url]
+        for key, option in _OPTIONS.items():
+            if key in params:
+                cmd += [option, str(params[key])]
+        return cmd
+
+    def start(self, hand: str, overrides: dict[str, Any] | None = None) -> BuildJob:
+        """Create a queued job and spawn its builder; ``JobAlreadyRunning`` while one runs."""
+        params = self.build_params(hand, overrides or {})
+        with self._lock:
+            self.reap()  # a dead build must not block the next one
+            with self._factory.begin() as session:
+                job = repository.create_job(session, hand, params)
+            cmd = self.command(job.id, hand, params)
+            try:
+                proc = subprocess.Popen(cmd, start_new_session=True, stdin=subprocess.DEVNULL)
+            except OSError as exc:
+                log.error("cannot start the builder", extra={"job": job.id, "error": str(exc)})
+                with self._factory.begin() as session:
+                    job = repository.update_job(
+                        session, job.id, state=JobState.FAILED,
+                        error=f"cannot start the builder {cmd[0]!r}: {exc}",
+                    )  # fmt: skip
+                self._metrics.build_jobs.labels(JobState.FAILED.value).inc()
+                return job
+            self._procs[job.id] = proc
+            with self._factory.begin() as session:
+                job = repository.update_job(session, job.id, pid=proc.pid)
+        log.info("build started", extra={"job": job.id, "hand": hand, "pid": proc.pid, **params})
+        self.note = f"job {job.id} queued"
+        return job
+
+    # --- cancelling ----------------------------------------------------------------------
+
+    def cancel(self, job_id: str) -> BuildJob:
+        """Ask a queued or running build to stop; ``ValueError`` if it has already ended."""
+        with self._factory.begin() as session:
+            job = repository.get_job(session, job_id)
+        if job.state not in ACTIVE_JOB_STATES:
+            raise ValueError(f"build job {job_id!r} has already {job.state}")
+        proc = self._procs.get(job_id)
+        if proc is None:
+            # Not our child (another server, the CLI): cancel in the store; the builder
+            # stops at its next heartbeat, which returns the job's state.
+            return self._finish(job_id, JobState.CANCELLED, "cancelled through the API")
+        self._cancelling.add(job_id)
+        self._signal(proc, signal.SIGTERM)
+        threading.Thread(
+            target=self._await_cancel, args=(job_id, proc), name=f"cancel-{job_id}", daemon=True
+        ).start()
+        log.info("build cancel requested", extra={"job": job_id, "pid": proc.pid})
+        with self._factory.begin() as session:
+            return repository.get_job(session, job_id)
+
+    @staticmethod
+    def _signal(proc: subprocess.Popen[bytes], sig: signal.Signals) -> None:
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(proc.pid, sig)  # the builder and any worker processes it started
+
+    def _await_cancel(self, job_id: str, proc: subprocess.Popen[bytes]) -> None:
+        try:
+            proc.wait(timeout=self._settings.cancel_grace_seconds)
+        except subprocess.TimeoutExpired:
+            log.warning("build ignored SIGTERM; killing it", extra={"job": job_id})
+            self._signal(proc, signal.SIGKILL)
+            proc.wait()
+        self.reap()
+
+    # --- reaping -------------------------------------------------------------------------
+
+    def _finish(self, job_id: str, state: JobState, error: str | None) -> BuildJob:
+        """End a job whose process is gone, if it has not ended itself; either way fail the
+        table set it left ``building`` (nobody will ever finish it)."""
+        with self._factory.begin() as session:
+            job = repository.get_job(session, job_id)
+            if job.state in ACTIVE_JOB_STATES:
+                job = repository.update_job(session, job_id, state=state, error=error)
+                log.warning("build ended by the server", extra={"job": job_id, "state": state})
+            for table_set in repository.list_table_sets(session, job.hand):
+                if table_set.job_id == job_id and table_set.status == TableSetStatus.BUILDING:
+                    with contextlib.suppress(TableSetImmutable):
+                        repository.fail_table_set(
+                            session, table_set.version, f"build {job.state}: its process ended"
+                        )
+        return job
+
+    def reap(self) -> None:
+        """End jobs whose process is gone; count our finished jobs; refresh ``note``."""
+        with self._reap_lock:
+            self._reap()
+
+    def _reap(self) -> None:
+        for job_id, proc in list(self._procs.items()):
+            code = proc.poll()
+            if code is None:
+                continue
+            self._procs.pop(job_id, None)
+            if job_id in self._cancelling:
+                self._cancelling.discard(job_id)
+                job = self._finish(job_id, JobState.CANCELLED, "cancelled through the API")
+            else:
+                job = self._finish(job_id, JobState.FAILED, _exit_text(code))
+            self._metrics.build_jobs.labels(job.state).inc()
+            log.info("build process ended", extra={"job": job_id, "code": code, "state": job.state})
+        stale = timedelta(seconds=self._settings.job_stale_seconds)
+        with self._factory.begin() as session:
+            for job_id in repository.mark_stale_jobs_failed(session, stale):
+                log.warning("build declared dead: no heartbeat", extra={"job": job_id})
+            running = repository.running_job(session)
+            self.note = None if running is None else (
+                f"job {running.id} {running.state}, {running.progress:.0%} done"
+                + (f": {running.message}" if running.message else "")
+            )  # fmt: skip
+
+    def children(self) -> list[subprocess.Popen[bytes]]:
+        """Builder processes this server started that it has not reaped yet."""
+        return list(self._procs.values())
+
+    def stop(self) -> None:
+        """Forget our children; builds go on (they run in their own sessions)."""
+        self._procs.clear()

@@ -1,0 +1,106 @@
+"""Admin endpoints (bearer token ``GRASP_ADMIN_TOKEN``): rebuild, jobs, cancel, activate."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Path
+from fastapi.concurrency import run_in_threadpool
+
+from service.api.deps import AdminDep, SessionDep, StateDep
+from service.api.errors import ApiError, error_responses
+from service.api.query import resolve_hand
+from service.api.routers.tables import Version
+from service.api.schemas import ActivateResponse, JobOut, RebuildRequest
+from service.store import repository
+from service.store.models import BuildJob
+
+router = APIRouter(
+    prefix="/admin",
+    tags=["admin"],
+    dependencies=[AdminDep],
+    responses=error_responses(401, 403),
+)
+
+JobId = Annotated[str, Path(min_length=1, max_length=64)]
+
+
+def job_out(job: BuildJob) -> dict[str, Any]:
+    return {
+        "id": job.id,
+        "hand": job.hand,
+        "state": job.state,
+        "progress": job.progress,
+        "message": job.message,
+        "error": job.error,
+        "params": job.params,
+        "pid": job.pid,
+        "created_at": job.created_at,
+        "started_at": job.started_at,
+        "finished_at": job.finished_at,
+        "heartbeat_at": job.heartbeat_at,
+        "table_set_version": job.table_set_version,
+    }
+
+
+def _check_bounds(body: RebuildRequest) -> None:
+    for axis in ("height", "width"):
+        lo, hi = getattr(body, f"{axis}_min"), getattr(body, f"{axis}_max")
+        if lo is not None and hi is not None and not lo < hi:
+            raise ApiError(
+                422, "invalid_value", f"{axis}_min ({lo} m) must be below {axis}_max ({hi} m)",
+                f"{axis}_min",
+            )  # fmt: skip
+
+
+@router.post(
+    "/rebuild",
+    status_code=202,
+    response_model=JobOut,
+    responses=error_responses(409, 422),
+    summary="Start a build in a separate process; 409 while one is queued or running",
+)
+def rebuild(state: StateDep, body: RebuildRequest | None = None) -> dict[str, Any]:
+    body = body or RebuildRequest()
+    hand = resolve_hand(body.hand, state.settings.default_hand)
+    _check_bounds(body)
+    overrides = body.model_dump(exclude={"hand"}, exclude_none=True)
+    return job_out(state.runner.start(hand, overrides))
+
+
+@router.get("/jobs/{job_id}", response_model=JobOut, responses=error_responses(404, 422))
+def get_job(job_id: JobId, state: StateDep, session: SessionDep) -> dict[str, Any]:
+    state.runner.reap()  # a job whose process just died reads as failed at once
+    return job_out(repository.get_job(session, job_id))
+
+
+@router.post(
+    "/jobs/{job_id}/cancel",
+    status_code=202,
+    response_model=JobOut,
+    responses=error_responses(404, 409, 422),
+    summary="SIGTERM the build, SIGKILL after a grace period; the job ends cancelled",
+)
+def cancel_job(job_id: JobId, state: StateDep) -> dict[str, Any]:
+    try:
+        return job_out(state.runner.cancel(job_id))
+    except ValueError as exc:
+        raise ApiError(409, "conflict", str(exc)) from None
+
+
+@router.post(
+    "/tables/{version}/activate",
+    response_model=ActivateResponse,
+    responses=error_responses(404, 409, 422),
+    summary="Serve an earlier (or any ready) table set: rollback",
+)
+async def activate(version: Version, state: StateDep) -> dict[str, Any]:
+    def flip() -> dict[str, Any]:
+        with state.factory.begin() as session:
+            table_set = repository.get_table_set(session, version)
+            previous = repository.activate(session, table_set.hand, version)
+            hand = table_set.hand
+        state.tables.refresh()  # serve it before answering, not at the next poll
+        return {"hand": hand, "version": version, "previous_version": previous}
+
+    return await run_in_threadpool(flip)

@@ -1,0 +1,334 @@
+"""Request and response bodies, per resource; inbound and outbound kept apart.
+
+Units are SI (metres, radians), quaternions ``[x, y, z, w]`` (DESIGN.md). Inbound numbers are
+strict: a JSON string, boolean or null where a number belongs is refused, and so are NaN and
+±Infinity literals (which Python's JSON parser would otherwise accept).
+"""
+
+from __future__ import annotations
+
+import math
+from datetime import datetime
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, WithJsonSchema, field_validator
+
+from service.api.errors import ErrorBody
+
+# A quaternion whose norm is off by more than this is refused rather than normalised: 1e-3
+# passes float32 round-off and 4-decimal quaternions, and catches a wrong order or a typo.
+QUATERNION_NORM_TOLERANCE = 1e-3
+
+PositiveLength = Annotated[
+    float, Field(strict=True, gt=0, allow_inf_nan=False, description="metres, finite, > 0")
+]
+FiniteFloat = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+Vector3 = list[float]
+Method = Literal["table", "optimal"]
+
+
+class _Inbound(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+# --- POST /grasp -----------------------------------------------------------------------------
+
+
+class ObjectPose(_Inbound):
+    """Pose of the object frame O in the caller's world frame."""
+
+    position: Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)]
+    orientation: Annotated[
+        list[FiniteFloat],
+        Field(min_length=4, max_length=4, description="unit quaternion [x, y, z, w]"),
+    ]
+
+    @field_validator("orientation")
+    @classmethod
+    def _unit(cls, q: list[float]) -> list[float]:
+        norm = math.sqrt(math.fsum(c * c for c in q))
+        if not abs(norm - 1.0) <= QUATERNION_NORM_TOLERANCE:
+            raise ValueError(f"must be a unit quaternion [x, y, z, w]; its norm is {norm:.6g}")
+        return [c / norm for c in q]
+
+
+class GraspRequest(_Inbound):
+    height: PositiveLength
+    width: PositiveLength
+    hand: Annotated[str, Field(strict=True, min_length=1, max_length=64)] | None = Field(
+        None, description="a shipped hand (GET /hands); default: the server's default hand"
+    )
+    method: Method = Field(
+        "table", description="table: the active table set's surfaces; optimal: full search"
+    )
+    object_pose: ObjectPose | None = Field(
+        None, description="if given, the wrist pose is returned in the same world frame"
+    )
+
+
+class Wrist(BaseModel):
+    position: Vector3
+    orientation: list[float] = Field(description="[x, y, z, w]")
+    frame: Literal["object", "world"]
+    link: str
+
+
+class JointState(BaseModel):
+    name: list[str]
+    position: list[float]
+
+
+class WristAngles(BaseModel):
+    theta_h4: float
+    theta_h5: float
+    theta_h6: float
+
+
+class TipAngles(BaseModel):
+    theta_11: float
+    theta_12: float
+
+
+class Fingertips(BaseModel):
+    thumb: TipAngles
+    index: TipAngles
+    middle: TipAngles
+    ring: TipAngles
+
+
+class VirtualJoints(BaseModel):
+    wrist: WristAngles
+    fingertips: Fingertips
+
+
+class Contact(BaseModel):
+    point: Vector3
+    fingertip_centre: Vector3
+
+
+class Contacts(BaseModel):
+    thumb: Contact
+    index: Contact
+    middle: Contact
+    ring: Contact
+
+
+class Quality(BaseModel):
+    q: float
+    hand: float
+    fingertips: float
+    height: float
+
+
+class GraspAnswer(BaseModel):
+    hand: str
+    table_version: int | None
+    region: int | None
+    method: Method
+    height: float
+    width: float
+    wrist: Wrist
+    reference_point: Vector3 = Field(description="P_T-C, in the wrist's frame")
+    joints: JointState
+    virtual_joints: VirtualJoints
+    contacts: Contacts
+    quality: Quality
+    allowed_height: float
+    within_limits: bool
+    valid: bool
+    status: str
+
+
+# --- POST /grasp/batch -----------------------------------------------------------------------
+
+
+class GraspBatchRequest(_Inbound):
+    items: Annotated[
+        list[Any],
+        WithJsonSchema(
+            {
+                "type": "array",
+                "items": {"$ref": "#/components/schemas/GraspRequest"},
+                "description": "objects as POST /grasp bodies; method must be 'table'",
+            }
+        ),
+    ]
+
+
+class BatchResult(BaseModel):
+    index: int
+    status: int = Field(description="the status POST /grasp would answer for this item")
+    answer: GraspAnswer | None = None
+    error: ErrorBody | None = None
+
+
+class GraspBatchResponse(BaseModel):
+    count: int
+    succeeded: int
+    results: list[BatchResult]
+
+
+# --- hands -----------------------------------------------------------------------------------
+
+
+class HandSummary(BaseModel):
+    name: str
+    root_link: str
+    tip_radius: float
+    joints: list[str]
+    active_table_version: int | None
+
+
+class JointOut(BaseModel):
+    name: str
+    type: str
+    parent: str
+    child: str
+    xyz: list[float]
+    rpy: list[float]
+    axis: list[float]
+    lower: float
+    upper: float
+
+
+class FingerOut(BaseModel):
+    role: str
+    joints: list[str]
+    tip_link: str
+
+
+class BoxOut(BaseModel):
+    link: str
+    size: list[float]
+    xyz: list[float]
+    rpy: list[float]
+
+
+class HandDetail(BaseModel):
+    name: str
+    root_link: str
+    reference_joint: str
+    tip_radius: float
+    actuated_joints: list[str]
+    joints: list[JointOut]
+    fingers: list[FingerOut]
+    boxes: list[BoxOut]
+    tip_ranges: list[list[float]]
+    source: dict[str, str]
+    active_table_version: int | None
+
+
+# --- table sets ------------------------------------------------------------------------------
+
+
+class TableSetSummary(BaseModel):
+    version: int
+    hand: str
+    status: str
+    active: bool
+    created_at: datetime
+    finished_at: datetime | None
+    n_samples: int
+    n_feasible: int
+    n_regions: int
+    job_id: str | None
+    grid: dict[str, Any] | None = Field(description="{height|width: [min, max, step]} m")
+
+
+class TableSetDetail(TableSetSummary):
+    hand_sha256: str
+    params: dict[str, Any]
+    stats: dict[str, Any] | None
+    timings: dict[str, Any] | None
+    domain: dict[str, Any] | None
+    partition: dict[str, Any] | None
+    error: str | None
+
+
+class RegionOut(BaseModel):
+    index: int
+    bounds: dict[str, Any]
+    coef_x: list[float] = Field(description="W_x: h², w², h·w, h, w, 1 (m)")
+    coef_y: list[float]
+    coef_z: list[float]
+    max_error: dict[str, Any]
+    rms_error: dict[str, Any]
+    n_samples: int
+
+
+class SampleOut(BaseModel):
+    i: int
+    j: int
+    height: float
+    width: float
+    feasible: bool
+    status: int
+    region: int | None
+    reference_point: list[float | None] | None
+    q: float
+    q_hand: float
+    q_fingertips: float
+    q_height: float
+    allowed_height: float | None
+    joints: list[float | None] | None
+    q_table: float | None
+    table_valid: bool | None
+
+
+class SamplePage(BaseModel):
+    version: int
+    offset: int
+    limit: int
+    total: int
+    items: list[SampleOut]
+
+
+# --- admin -----------------------------------------------------------------------------------
+
+
+class RebuildRequest(_Inbound):
+    """Build parameters; omitted ones take the server's (resolution, workers) or the
+    builder's defaults."""
+
+    hand: Annotated[str, Field(strict=True, min_length=1, max_length=64)] | None = None
+    resolution: PositiveLength | None = None
+    height_min: PositiveLength | None = None
+    height_max: PositiveLength | None = None
+    width_min: PositiveLength | None = None
+    width_max: PositiveLength | None = None
+    threshold: PositiveLength | None = Field(default=None, description="fit error threshold, m")
+    workers: Annotated[int, Field(strict=True, ge=1, le=256)] | None = None
+
+
+class JobOut(BaseModel):
+    id: str
+    hand: str
+    state: Literal["queued", "running", "succeeded", "failed", "cancelled"]
+    progress: float
+    message: str | None
+    error: str | None
+    params: dict[str, Any]
+    pid: int | None
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+    heartbeat_at: datetime | None
+    table_set_version: int | None
+
+
+class ActivateResponse(BaseModel):
+    hand: str
+    version: int
+    previous_version: int | None
+
+
+# --- operations ------------------------------------------------------------------------------
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+
+
+class Ready(BaseModel):
+    status: Literal["ready"]
+    tables: dict[str, int] = Field(description="hand → active table version")

@@ -1,0 +1,73 @@
+"""Service settings: one ``BaseSettings`` read from the environment (prefix ``GRASP_``).
+
+Read them through :func:`get_settings` (cached); tests and embedders pass a ``Settings`` to
+``service.api.app.create_app`` instead. List values (``GRASP_BUILD_COMMAND``) are JSON.
+"""
+
+from __future__ import annotations
+
+import sys
+from functools import lru_cache
+from typing import Literal
+
+from pydantic import Field, SecretStr, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+def _default_build_command() -> list[str]:
+    return [sys.executable, "-m", "offline", "build"]
+
+
+class Settings(BaseSettings):
+    """Everything the server reads from its environment; defaults serve a local SQLite store."""
+
+    model_config = SettingsConfigDict(env_prefix="GRASP_", extra="ignore", frozen=True)
+
+    database_url: str = "sqlite:///./grasp.db"
+    # None (or empty): the admin endpoints are disabled and answer 403 "admin_disabled".
+    admin_token: SecretStr | None = None
+    host: str = "127.0.0.1"
+    port: int = Field(default=8000, ge=0, le=65535)
+    workers: int = Field(default=1, ge=1)
+    log_level: Literal["critical", "error", "warning", "info", "debug"] = "info"
+    # One JSON log line per request: off by default, it costs ~10% of a table query's time.
+    access_log: bool = False
+
+    default_hand: str = "allegro_right"
+    # First start with no active table set for the default hand: start its build.
+    build_on_start: bool = True
+    build_resolution: float = Field(default=0.001, gt=0)  # m, grid step of the default build
+    build_workers: int | None = Field(default=None, ge=1)  # None: the builder uses every CPU
+    # The builder's command line before its arguments (--hand, --job-id, ...).
+    build_command: list[str] = Field(default_factory=_default_build_command, min_length=1)
+    # After SIGTERM a cancelled build has this long to mark itself cancelled and exit.
+    cancel_grace_seconds: float = Field(default=10.0, gt=0)
+    # A queued or running job without a heartbeat for this long is failed (its process died).
+    job_stale_seconds: float = Field(default=60.0, gt=0)
+
+    # POST /grasp by the table answered before FastAPI's routing (service.api.fastlane).
+    fast_lane: bool = True
+    batch_limit: int = Field(default=10_000, ge=1)  # items per POST /grasp/batch
+    # Rows per page of GET /tables/{version}/samples.
+    samples_page_limit: int = Field(default=1000, ge=1)
+    # How often the server checks the store for a newly activated table set.
+    table_poll_seconds: float = Field(default=1.0, gt=0)
+
+    @field_validator("admin_token", mode="before")
+    @classmethod
+    def _empty_token_is_none(cls, value: object) -> object:
+        if value is None or (isinstance(value, str) and not value.strip()):
+            return None
+        return value
+
+    def admin_token_bytes(self) -> bytes | None:
+        """The admin token as bytes (for ``hmac.compare_digest``), or None when disabled."""
+        if self.admin_token is None:
+            return None
+        return self.admin_token.get_secret_value().encode()
+
+
+@lru_cache(maxsize=1)
+def get_settings() -> Settings:
+    """The process's settings from the environment, read once."""
+    return Settings()

@@ -1,0 +1,315 @@
+"""POST /grasp and /grasp/batch: answers verified by forward kinematics, table vs optimal,
+the fast answer builder and scalar lookups against the core's vectorised versions."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from service.api.answers import Pose, answer_from_row
+from service.api.served import Lookup, ScalarLookup, ServedTable, VectorLookup, checked_lookup
+from service.core.answer import grasp_answers, pose_matrix
+from service.core.hand_model import load_hand
+from service.core.kernels import link_poses_batch
+from service.core.solver import solve_configurations
+from service.core.structure import arrays_for
+from service.core.tables import GraspTable
+from tests.api import minibuild
+from tests.api.conftest import make_settings, serve
+
+HAND = "allegro_right"
+ARRAYS = arrays_for(HAND)
+TIP_RADIUS = load_hand(HAND).tip_radius
+FK_TOL = 1e-6  # m: the solver's contacts are exact up to its Newton tolerance (~1e-9)
+(H0, H1), (W0, W1) = minibuild.HEIGHT, minibuild.WIDTH
+
+
+def random_sizes(
+    n: int, seed: int, table: GraspTable | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` random sizes in the grid (inside the table's feasible domain, if given)."""
+    rng = np.random.default_rng(seed)
+    h, w = rng.uniform(H0, H1, 20 * n), rng.uniform(W0, W1, 20 * n)
+    if table is not None:
+        keep = table.feasible(h, w)
+        h, w = h[keep], w[keep]
+    return h[:n], w[:n]
+
+
+def random_pose(rng: np.random.Generator) -> dict[str, list[float]]:
+    return {
+        "position": rng.uniform(-1, 1, 3).tolist(),
+        "orientation": Rotation.random(random_state=rng).as_quat().tolist(),
+    }
+
+
+def fingertips_in_object(answer: dict[str, Any], pose: dict[str, Any] | None) -> np.ndarray:
+    """FK of the returned joints, placed by the returned wrist pose, expressed in O (4, 3)."""
+    q = np.asarray(answer["joints"]["position"])[None, :]
+    palm2tips = link_poses_batch(q, ARRAYS)[0, ARRAYS.tip_link, :3, 3]
+    wrist = answer["wrist"]
+    frame2palm = pose_matrix(wrist["position"], wrist["orientation"])
+    tips = palm2tips @ frame2palm[:3, :3].T + frame2palm[:3, 3]
+    if pose is not None:
+        assert wrist["frame"] == "world"
+        object2world = np.linalg.inv(pose_matrix(pose["position"], pose["orientation"]))
+        tips = tips @ object2world[:3, :3].T + object2world[:3, 3]
+    else:
+        assert wrist["frame"] == "object"
+    return tips
+
+
+def check_fingertips(answer: dict[str, Any], pose: dict[str, Any] | None) -> None:
+    w = answer["width"]
+    tips = fingertips_in_object(answer, pose)
+    x = w / 2 + TIP_RADIUS
+    np.testing.assert_allclose(tips[:, 0], [-x, x, x, x], atol=FK_TOL)
+    np.testing.assert_allclose(tips[:, 2], 0.0, atol=FK_TOL)
+    # The answer's own fingertip centres are the FK's (in the answer's frame).
+    returned = np.array(
+        [answer["contacts"][f]["fingertip_centre"] for f in ("thumb", "index", "middle", "ring")]
+    )
+    if pose is not None:
+        object2world = np.linalg.inv(pose_matrix(pose["position"], pose["orientation"]))
+        returned = returned @ object2world[:3, :3].T + object2world[:3, 3]
+    np.testing.assert_allclose(returned, tips, atol=FK_TOL)
+
+
+@pytest.mark.parametrize("with_pose", [False, True])
+def test_answers_for_random_sizes_pass_forward_kinematics(
+    shared_client: TestClient, mini_table: GraspTable, with_pose: bool
+) -> None:
+    rng = np.random.default_rng(7)
+    heights, widths = random_sizes(60, seed=3 if with_pose else 4, table=mini_table)
+    ok = 0
+    for h, w in zip(heights.tolist(), widths.tolist(), strict=True):
+        pose = random_pose(rng) if with_pose else None
+        body: dict[str, Any] = {"height": h, "width": w}
+        if pose is not None:
+            body["object_pose"] = pose
+        r = shared_client.post("/grasp", json=body)
+        if r.status_code == 422:  # even refined, the table may miss the ranges near an edge
+            assert r.json()["error"] == "ungraspable", r.json()
+            continue
+        assert r.status_code == 200, r.json()
+        answer = r.json()
+        assert answer["valid"] and answer["within_limits"] and answer["table_version"] == 1
+        assert answer["height"] == h and answer["width"] == w
+        assert answer["allowed_height"] >= h
+        check_fingertips(answer, pose)
+        ok += 1
+    assert ok >= 0.9 * len(heights)
+
+
+def test_optimal_method_passes_forward_kinematics(shared_client: TestClient) -> None:
+    pose = random_pose(np.random.default_rng(1))
+    r = shared_client.post(
+        "/grasp",
+        json={"height": 0.025, "width": 0.05, "method": "optimal", "object_pose": pose},
+    )
+    assert r.status_code == 200, r.json()
+    answer = r.json()
+    assert answer["method"] == "optimal" and answer["table_version"] is None
+    check_fingertips(answer, pose)
+
+
+def test_table_quality_close_to_optimal_off_grid(
+    shared_client: TestClient, mini_table: GraspTable
+) -> None:
+    heights, widths = random_sizes(16, seed=11, table=mini_table)
+    ratios = []
+    for h, w in zip(heights.tolist(), widths.tolist(), strict=True):
+        table = shared_client.post("/grasp", json={"height": h, "width": w})
+        if table.status_code != 200:
+            continue
+        best = shared_client.post("/grasp", json={"height": h, "width": w, "method": "optimal"})
+        assert best.status_code == 200
+        ratios.append(table.json()["quality"]["q"] / best.json()["quality"]["q"])
+    assert len(ratios) >= 12
+    # The mini table is one region fitted to within ~1 mm; a real build does better.
+    assert np.median(ratios) >= 0.95
+    assert min(ratios) >= 0.8
+
+
+def test_batch_equals_one_by_one(shared_client: TestClient) -> None:
+    rng = np.random.default_rng(5)
+    heights, widths = random_sizes(20, seed=9)
+    items: list[Any] = []
+    for k, (h, w) in enumerate(zip(heights.tolist(), widths.tolist(), strict=True)):
+        item: dict[str, Any] = {"height": h, "width": w}
+        if k % 3 == 0:
+            item["object_pose"] = random_pose(rng)
+        items.append(item)
+    items += [{"height": 0.5, "width": 0.04}, {"height": "x"}, [1], {"height": 0.02,
+              "width": 0.04, "method": "optimal"}, {"height": 0.02, "width": 0.04,
+              "hand": "nope"}]  # fmt: skip
+    r = shared_client.post("/grasp/batch", json={"items": items})
+    assert r.status_code == 200
+    body = r.json()
+    assert body["count"] == len(items) == len(body["results"])
+    assert [res["index"] for res in body["results"]] == list(range(len(items)))
+    for item, res in zip(items, body["results"], strict=True):
+        if isinstance(item, dict) and item.get("method") == "optimal":
+            continue  # batches are table-only
+        single = shared_client.post("/grasp", json=item)
+        assert res["status"] == single.status_code
+        if single.status_code == 200:
+            assert res["answer"] == single.json() and res["error"] is None
+        else:
+            assert res["answer"] is None and res["error"]["error"] == single.json()["error"]
+            assert res["error"]["field"] == single.json()["field"]
+    assert body["succeeded"] == sum(res["status"] == 200 for res in body["results"])
+    codes = [res["error"]["error"] for res in body["results"][-5:]]
+    assert codes == ["out_of_range", "invalid_value", "invalid_body", "invalid_value",
+                     "unknown_hand"]  # fmt: skip
+
+
+def test_oversized_batch_is_413(shared_client: TestClient) -> None:
+    items = [{"height": 0.02, "width": 0.04}] * 51  # the test settings' limit is 50
+    r = shared_client.post("/grasp/batch", json={"items": items})
+    assert r.status_code == 413
+    assert r.json()["error"] == "too_many_items" and r.json()["field"] == "items"
+
+
+# --- the fast paths against the core ----------------------------------------------------------
+
+
+def test_answer_builder_equals_core_grasp_answers(mini_table: GraspTable) -> None:
+    model = load_hand(HAND)
+    heights, widths = random_sizes(30, seed=2, table=mini_table)
+    refs = mini_table.reference_points(heights, widths)
+    configs = solve_configurations(HAND, heights, widths, refs)
+    rng = np.random.default_rng(0)
+    for world in (None, random_pose(rng)):
+        matrix = None if world is None else pose_matrix(world["position"], world["orientation"])
+        pose = None if world is None else Pose.from_position_quaternion(
+            world["position"], world["orientation"]
+        )  # fmt: skip
+        expected = grasp_answers(
+            model, configs, method="table", table_version=3, regions=[2] * 30,
+            world_from_object=matrix,
+        )  # fmt: skip
+        for k in range(30):
+            got = answer_from_row(
+                configs.rows[k].tolist(), float(heights[k]), float(widths[k]), hand=HAND,
+                root_link=model.root_link, joint_names=model.actuated_joint_names,
+                method="table", table_version=3, region=2, world_from_object=pose,
+            )  # fmt: skip
+            assert_same(got, expected[k])
+
+
+def assert_same(got: Any, expected: Any, path: str = "") -> None:
+    if isinstance(expected, dict):
+        assert set(got) == set(expected), path
+        for key in expected:
+            assert_same(got[key], expected[key], f"{path}.{key}")
+    elif isinstance(expected, list):
+        assert len(got) == len(expected), path
+        for k, (a, b) in enumerate(zip(got, expected, strict=True)):
+            assert_same(a, b, f"{path}[{k}]")
+    elif isinstance(expected, float) and not isinstance(expected, bool):
+        assert got == pytest.approx(expected, abs=1e-12), path
+    else:
+        assert got == expected, path
+
+
+def ragged(table: GraspTable) -> GraspTable:
+    """The mini table with a ragged domain: a width infeasible, others with gaps."""
+    n_w = len(table.domain["widths"])
+    runs = [[[0, 7]], [[1, 4]], [], [[0, 2], [4, 3]], [[2, 5]], [[0, 7]], [[0, 3]]][:n_w]
+    return dataclasses.replace(table, version=99, domain={**table.domain, "runs": runs})
+
+
+GRID_H = np.round(H0 + minibuild.STEP * np.arange(7), 12).tolist()
+GRID_W = np.round(W0 + minibuild.STEP * np.arange(7), 12).tolist()
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    h=st.one_of(st.floats(H0 - 0.01, H1 + 0.01), st.sampled_from(GRID_H)),
+    w=st.one_of(st.floats(W0 - 0.01, W1 + 0.01), st.sampled_from(GRID_W)),
+    which=st.sampled_from(["mini", "ragged"]),
+)
+def test_scalar_lookups_equal_grasp_table(
+    mini_table: GraspTable, h: float, w: float, which: str
+) -> None:
+    table = mini_table if which == "mini" else ragged(mini_table)
+    got, expected = ScalarLookup(table)(h, w), VectorLookup(table)(h, w)
+    assert (got.in_grid, got.feasible, got.region) == (
+        expected.in_grid,
+        expected.feasible,
+        expected.region,
+    )
+    if expected.reference is None:
+        assert got.reference is None
+    else:
+        assert got.reference is not None
+        np.testing.assert_allclose(
+            np.array(got.reference), np.array(expected.reference), rtol=1e-12, atol=1e-15
+        )
+
+
+def test_mini_table_has_regions_and_ceiling(mini_table: GraspTable) -> None:
+    # The property test above is only as good as the layouts it sees.
+    assert len([r for r in mini_table.regions if r.coef_x]) >= 2
+    assert isinstance(ServedTable.from_table(mini_table).lookup, ScalarLookup)
+    assert isinstance(ServedTable.from_table(ragged(mini_table)).lookup, ScalarLookup)
+
+
+def test_lookup_falls_back_to_the_table_when_unsure(
+    mini_table: GraspTable, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    def unreadable(self: ScalarLookup, table: GraspTable) -> None:
+        raise KeyError("a domain key it does not know")
+
+    with monkeypatch.context() as patch:
+        patch.setattr(ScalarLookup, "__init__", unreadable)
+        assert isinstance(checked_lookup(mini_table), VectorLookup)  # a layout it cannot read
+    wrong = Lookup(True, True, 12345, (0.0, 0.0, 0.0))
+    monkeypatch.setattr(ScalarLookup, "__call__", lambda self, h, w: wrong)
+    assert isinstance(checked_lookup(mini_table), VectorLookup)  # a disagreement
+    assert caplog.text.count("serving it vectorised") == 2
+
+
+def test_fast_lane_answers_exactly_like_the_route(
+    seeded_url: str, mini_table: GraspTable, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from service.api.routers import grasp as route_module
+
+    calls: list[int] = []
+    original = route_module.table_query
+
+    def counted(*args: Any) -> Any:
+        calls.append(1)
+        return original(*args)
+
+    monkeypatch.setattr(route_module, "table_query", counted)
+    rng = np.random.default_rng(3)
+    heights, widths = random_sizes(8, seed=8, table=mini_table)
+    bodies: list[Any] = [{"height": h, "width": w} for h, w in zip(heights, widths, strict=True)]
+    bodies += [
+        {"height": 0.03, "width": 0.04, "object_pose": random_pose(rng)},
+        {"height": 0.03, "width": 0.04, "hand": HAND, "method": "table"},
+        {"height": 0.5, "width": 0.04},  # out of range
+        {"height": 0.07, "width": 0.08},  # ungraspable
+        {"height": 0.03, "width": 0.04, "hand": "shadow"},
+    ]
+    lane_only = len(bodies)
+    bodies += [{"height": "x", "width": 0.04}, {"width": 0.04}, [1]]  # validation errors
+    with serve(make_settings(seeded_url, fast_lane=True)) as fast:
+        answers = [fast.post("/grasp", json=body) for body in bodies]
+        assert calls == []  # the route never ran: the lane answered, or FastAPI refused
+    with serve(make_settings(seeded_url, fast_lane=False)) as slow:
+        for body, got in zip(bodies, answers, strict=True):
+            expected = slow.post("/grasp", json=body)
+            assert got.status_code == expected.status_code, body
+            assert got.content == expected.content, body
+            assert got.headers["content-type"] == expected.headers["content-type"]
+    assert len(calls) == lane_only

@@ -1,0 +1,133 @@
+"""Read endpoints (hands, URDF, table sets, regions, samples), operations, settings, logs."""
+
+from __future__ import annotations
+
+import json
+import logging
+import xml.etree.ElementTree as ET
+
+import pytest
+from fastapi.testclient import TestClient
+
+from service.api.logs import JsonFormatter
+from service.core.hand_model import load_hand
+from service.core.urdf import hand_from_urdf
+from service.settings import Settings
+from tests.api.minibuild import HAND
+
+
+def test_hands(shared_client: TestClient) -> None:
+    hands = shared_client.get("/hands").json()
+    assert [h["name"] for h in hands] == [HAND]
+    assert hands[0]["active_table_version"] == 1 and len(hands[0]["joints"]) == 16
+    detail = shared_client.get(f"/hands/{HAND}").json()
+    model = load_hand(HAND)
+    assert detail["actuated_joints"] == model.actuated_joint_names
+    assert detail["tip_radius"] == model.tip_radius
+    assert len(detail["joints"]) == len(model.joints)
+
+
+def test_urdf_round_trips(shared_client: TestClient) -> None:
+    r = shared_client.get(f"/hands/{HAND}/urdf")
+    assert r.status_code == 200
+    assert r.headers["content-type"].startswith("application/xml")
+    assert ET.fromstring(r.text).get("name")
+    again = hand_from_urdf(r.text, name=HAND)
+    model = load_hand(HAND)
+    assert again.actuated_joint_names == model.actuated_joint_names
+    assert again.tip_radius == pytest.approx(model.tip_radius)
+
+
+def test_tables_and_regions(shared_client: TestClient) -> None:
+    tables = shared_client.get("/tables").json()
+    assert [(t["version"], t["active"], t["status"]) for t in tables] == [(1, True, "ready")]
+    assert shared_client.get("/tables", params={"hand": "other"}).json() == []
+    detail = shared_client.get("/tables/1").json()
+    assert detail["grid"] == {"height": [0.01, 0.07, 0.01], "width": [0.02, 0.08, 0.01]}
+    assert detail["n_samples"] == 49 and detail["domain"]["runs"]
+    regions = shared_client.get("/tables/1/regions").json()
+    assert len(regions) == detail["n_regions"] >= 2
+    for region in regions:
+        assert len(region["coef_x"]) == len(region["coef_y"]) == len(region["coef_z"]) == 6
+        assert set(region["bounds"]) >= {"height", "width"}
+    assert shared_client.get("/tables/2/regions").status_code == 404
+
+
+def test_samples_are_paged_in_order(shared_client: TestClient) -> None:
+    items = []
+    offset = 0
+    while True:
+        page = shared_client.get("/tables/1/samples", params={"offset": offset, "limit": 20})
+        assert page.status_code == 200
+        body = page.json()
+        assert body["total"] == 49 and body["limit"] == 20
+        items += body["items"]
+        offset += 20
+        if offset >= body["total"]:
+            break
+    assert [(s["i"], s["j"]) for s in items] == [(i, j) for i in range(7) for j in range(7)]
+    feasible = [s for s in items if s["feasible"]]
+    assert feasible and all(len(s["joints"]) == 16 for s in feasible)
+    assert all(len(s["reference_point"]) == 3 for s in feasible)
+    past = shared_client.get("/tables/1/samples", params={"offset": 1000}).json()
+    assert past["items"] == [] and past["total"] == 49
+    r = shared_client.get("/tables/1/samples", params={"limit": 1001})  # server cap 1000
+    assert r.status_code == 422 and r.json()["field"] == "limit"
+
+
+def test_health_ready_and_metrics(shared_client: TestClient) -> None:
+    assert shared_client.get("/healthz").json() == {"status": "ok"}
+    assert shared_client.get("/readyz").json() == {"status": "ready", "tables": {HAND: 1}}
+    shared_client.get("/tables/1")
+    shared_client.get("/no/such/path")
+    text = shared_client.get("/metrics").text
+    assert 'grasp_http_requests_total{method="GET",route="/tables/{version}",status="200"}' in text
+    assert 'route="unmatched",status="404"' in text  # unknown paths share one label
+    assert (
+        'grasp_http_request_duration_seconds_bucket{le="0.001",method="GET",route="/healthz"}'
+        in text
+    )
+    assert 'grasp_active_table_version{hand="allegro_right"} 1.0' in text
+
+
+def test_openapi_documents_the_error_schema(shared_client: TestClient) -> None:
+    spec = shared_client.get("/openapi.json").json()
+    assert set(spec["components"]["schemas"]["ErrorBody"]["properties"]) >= {
+        "error",
+        "message",
+        "field",
+    }
+    grasp = spec["paths"]["/grasp"]["post"]["responses"]
+    for status in ("400", "422", "503"):
+        ref = grasp[status]["content"]["application/json"]["schema"]["$ref"]
+        assert ref.endswith("/ErrorBody")
+    assert "HTTPValidationError" not in spec["components"]["schemas"]
+
+
+def test_settings_from_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("GRASP_DATABASE_URL", "sqlite:////tmp/x.db")
+    monkeypatch.setenv("GRASP_WORKERS", "3")
+    monkeypatch.setenv("GRASP_ADMIN_TOKEN", "  ")
+    monkeypatch.setenv("GRASP_BUILD_COMMAND", '["builder", "--fast"]')
+    monkeypatch.setenv("GRASP_BUILD_ON_START", "false")
+    s = Settings()
+    assert s.database_url == "sqlite:////tmp/x.db" and s.workers == 3
+    assert s.admin_token is None and s.admin_token_bytes() is None  # blank: admin disabled
+    assert s.build_command == ["builder", "--fast"] and s.build_on_start is False
+    monkeypatch.setenv("GRASP_ADMIN_TOKEN", "secret")
+    assert Settings().admin_token_bytes() == b"secret"
+    assert "secret" not in repr(Settings())
+
+
+def test_logs_are_json_lines() -> None:
+    record = logging.LogRecord("service.jobs", logging.INFO, __file__, 1, "build %s", ("x",), None)
+    record.job = "abc"
+    line = json.loads(JsonFormatter().format(record))
+    assert line["msg"] == "build x" and line["job"] == "abc" and line["level"] == "info"
+    try:
+        raise RuntimeError("boom")
+    except RuntimeError:
+        import sys
+
+        record.exc_info = sys.exc_info()
+    assert "RuntimeError: boom" in json.loads(JsonFormatter().format(record))["exc"]
