@@ -12,10 +12,10 @@ from typing import Any
 
 import numpy as np
 
-from service.api.answers import HEIGHT_TOL, Pose, answer_from_row, row_valid
 from service.api.errors import ApiError
 from service.api.served import HandContext, Lookup, ServedTable, hand_context, shipped_hands
 from service.core import ik
+from service.core.answer import HEIGHT_TOL, Pose, answer_from_row, row_valid
 from service.core.hand_model import FINGER_ROLES
 from service.core.quality import QualityParams
 from service.core.solver import STATUS_TEXT, solve_configurations

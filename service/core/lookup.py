@@ -1,9 +1,14 @@
-"""Compiled online path: region lookup, the surfaces W_x, W_y, W_z, then steps (ii)–(vii).
+"""Compiled online path: where a size falls (grid, feasible domain, region), the surfaces
+W_x, W_y, W_z, then steps (ii)–(vii).
 
-One call for one object or a batch, so the per-object cost is the kernels' and not Python's.
+This is the one implementation of the table lookup: :class:`service.core.tables.GraspTable`
+calls it for one size or a batch, so the per-object cost is the kernels' and not Python's.
 """
 
 from __future__ import annotations
+
+import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -13,37 +18,112 @@ from service.core.steps import solve_one
 from service.core.structure import FloatArray, HandArrays
 
 NO_REGION = 8  # status: no fitted region holds the size
+EDGE_TOL = 1e-12  # m: grid ends computed from floats count as inside
+POINT_TOL = 1e-9  # m: a query this close to a grid line uses that line alone
+
+
+class TableArrays(NamedTuple):
+    """A table set's lookup data for the kernels."""
+
+    grid: FloatArray  # (4,) height min, max, width min, max (m)
+    heights: FloatArray  # (n_h,) grid heights
+    widths: FloatArray  # (n_w,) grid widths
+    mask: np.ndarray  # (n_h, n_w) bool: feasible samples
+    ceiling: FloatArray  # (n_w,) part-3 ceiling per width, NaN where none
+    bounds: FloatArray  # (R, 5) height lo, hi, width lo, hi, part
+    coefs: FloatArray  # (R, 6, 3) surface coefficients, columns x, y, z
+    region_index: np.ndarray  # (R,) region index of each row
 
 
 @njit(cache=True)
-def _interp(x: float, xs: FloatArray, ys: FloatArray) -> float:
-    n = xs.shape[0]
-    if x <= xs[0]:
-        return ys[0]
-    if x >= xs[n - 1]:
-        return ys[n - 1]
-    i = np.searchsorted(xs, x) - 1
-    t = (x - xs[i]) / (xs[i + 1] - xs[i])
-    return ys[i] + t * (ys[i + 1] - ys[i])  # NaN at either end gives NaN: part 2
+def _cell(axis: FloatArray, x: float) -> tuple[int, int]:
+    """Grid indices below and above x (equal when x is on a grid line)."""
+    n = axis.shape[0]
+    above = min(max(np.searchsorted(axis, x - POINT_TOL), 0), n - 1)
+    if abs(axis[above] - x) <= POINT_TOL:
+        return above, above
+    return max(above - 1, 0), above
+
+
+@njit(cache=True)
+def _ceiling_at(t: TableArrays, w: float) -> float:
+    """The part-3 ceiling interpolated between grid widths (NaN if either side has none)."""
+    j0, j1 = _cell(t.widths, w)
+    if j0 == j1 or w <= t.widths[0] or w >= t.widths[-1]:
+        return t.ceiling[j1] if w > t.widths[0] else t.ceiling[0]
+    a = (w - t.widths[j0]) / (t.widths[j1] - t.widths[j0])
+    return t.ceiling[j0] + a * (t.ceiling[j1] - t.ceiling[j0])
+
+
+@njit(cache=True)
+def locate(t: TableArrays, h: float, w: float) -> tuple[bool, bool, int]:
+    """(inside the grid, feasible, region row or -1) of one size.
+
+    Feasible: every grid sample at the corners of its cell is. Region: the part first (3 up
+    to the part-3 ceiling at this width, 2 above), then the first rectangle holding the size.
+    """
+    g = t.grid
+    in_grid = g[0] - EDGE_TOL <= h <= g[1] + EDGE_TOL and g[2] - EDGE_TOL <= w <= g[3] + EDGE_TOL
+    i0, i1 = _cell(t.heights, h)
+    j0, j1 = _cell(t.widths, w)
+    m = t.mask
+    feasible = in_grid and m[i0, j0] and m[i0, j1] and m[i1, j0] and m[i1, j1]
+    c = _ceiling_at(t, w)
+    part = 3.0 if (not math.isnan(c)) and h <= c + EDGE_TOL else 2.0
+    for r in range(t.bounds.shape[0]):
+        b = t.bounds[r]
+        if b[4] == part and b[0] <= h < b[1] and b[2] <= w < b[3]:
+            return in_grid, feasible, r
+    return in_grid, feasible, -1
+
+
+@njit(cache=True)
+def surface_point(t: TableArrays, r: int, h: float, w: float, out: FloatArray) -> None:
+    """P_T-C of region row ``r`` at (h, w) into ``out`` (3,)."""
+    terms = (h * h, w * w, h * w, h, w, 1.0)
+    for k in range(3):
+        acc = 0.0
+        for i in range(6):
+            acc += terms[i] * t.coefs[r, i, k]
+        out[k] = acc
+
+
+@njit(cache=True)
+def locate_many(
+    t: TableArrays,
+    heights: FloatArray,
+    widths: FloatArray,
+    in_grid: np.ndarray,
+    feasible: np.ndarray,
+    regions: np.ndarray,
+    refs: FloatArray,
+) -> None:
+    """:func:`locate` and :func:`surface_point` for a batch; NaN refs where no region."""
+    for s in range(heights.shape[0]):
+        g, f, r = locate(t, heights[s], widths[s])
+        in_grid[s] = g
+        feasible[s] = f
+        if r >= 0:
+            regions[s] = t.region_index[r]
+            surface_point(t, r, heights[s], widths[s], refs[s])
+        else:
+            regions[s] = -1
+            refs[s, :] = np.nan
 
 
 @njit(cache=True)
 def table_solve_many(
+    t: TableArrays,
     heights: FloatArray,
     widths: FloatArray,
-    bounds: FloatArray,
-    coefs: FloatArray,
-    index: np.ndarray,
-    grid_widths: FloatArray,
-    ceiling: FloatArray,
     hand: HandArrays,
     decay: FloatArray,
     out: FloatArray,
     regions: np.ndarray,
     valid: np.ndarray,
 ) -> None:
-    """For each object: the region (part by the ceiling, then the rectangle), P_T-C from its
-    surfaces, the configuration into ``out`` (n, ROW), the region index and validity."""
+    """For each object: its region, P_T-C from the surfaces, the configuration into ``out``
+    (n, ROW), the region index (-1: none, status NO_REGION) and validity."""
     n_links = hand.link_parent.shape[0]
     rot = np.zeros((n_links, 3, 3))
     pos = np.zeros((n_links, 3))
@@ -52,29 +132,17 @@ def table_solve_many(
     for s in range(heights.shape[0]):
         h = heights[s]
         w = widths[s]
-        c = _interp(w, grid_widths, ceiling)
-        part = 3.0 if h <= c + 1e-12 else 2.0
-        found = -1
-        for r in range(bounds.shape[0]):
-            b = bounds[r]
-            if b[4] == part and b[0] <= h < b[1] and b[2] <= w < b[3]:
-                found = r
-                break
-        if found < 0:
+        _, _, r = locate(t, h, w)
+        if r < 0:
             out[s, :] = 0.0
             out[s, STATUS] = NO_REGION
             regions[s] = -1
             valid[s] = False
             continue
-        terms = (h * h, w * w, h * w, h, w, 1.0)
-        for k in range(3):
-            acc = 0.0
-            for t in range(6):
-                acc += terms[t] * coefs[found, t, k]
-            tc[k] = acc
+        surface_point(t, r, h, w, tc)
         solve_one(h, w, tc, hand, decay, out[s], rot, pos, work)
-        regions[s] = index[found]
+        regions[s] = t.region_index[r]
         valid[s] = out[s, STATUS] == OK and out[s, INLIM] > 0.5 and out[s, HALLOW] >= h - 1e-12
 
 
-__all__ = ["NO_REGION", "ROW", "table_solve_many"]
+__all__ = ["NO_REGION", "ROW", "TableArrays", "locate", "locate_many", "table_solve_many"]

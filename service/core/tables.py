@@ -9,17 +9,22 @@ height, so an ungraspable size is known without solving.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from service.core.ik import REF, ROW
-from service.core.lookup import table_solve_many
+from service.core.lookup import (
+    TableArrays,
+    locate,
+    locate_many,
+    surface_point,
+    table_solve_many,
+)
 from service.core.quality import QualityParams
 from service.core.search import SearchParams, optimal_configurations
 from service.core.solver import Configurations, check_sizes
 from service.core.structure import FloatArray, arrays_for
-from service.core.surfaces import design_matrix
 
 
 @dataclass(frozen=True)
@@ -41,7 +46,8 @@ class RegionFit:
 
 @dataclass(frozen=True)
 class GraspTable:
-    """What the online path needs of one table set; every method is vectorised over (n,)."""
+    """What the online path needs of one table set: ``locate`` for one size, the other
+    methods vectorised over (n,)."""
 
     version: int
     hand: str
@@ -56,25 +62,26 @@ class GraspTable:
             [r.bounds["height"] + r.bounds["width"] + [r.bounds.get("part", 3)] for r in fitted],
             dtype=float,
         ).reshape(-1, 5)
-        ceiling = self.domain.get("part3_ceiling") or [None] * len(self.domain["widths"])
-        object.__setattr__(
-            self, "_ceiling", np.array([np.nan if c is None else c for c in ceiling], float)
-        )
-        coefs = np.array([r.coefficients() for r in fitted]).reshape(-1, 6, 3)
-        heights = np.asarray(self.domain["heights"], dtype=float)
         widths = np.asarray(self.domain["widths"], dtype=float)
-        mask = np.zeros((heights.size, widths.size), dtype=bool)
+        ceiling = self.domain.get("part3_ceiling") or [None] * widths.size
+        heights = np.asarray(self.domain["heights"], dtype=float)
+        mask = np.zeros((heights.size, widths.size), dtype=np.bool_)
         for j, runs in enumerate(self.domain["runs"]):
             for first, count in runs:
                 mask[first : first + count, j] = True
-        object.__setattr__(self, "_bounds", bounds)
-        object.__setattr__(self, "_coefs", coefs)
-        object.__setattr__(self, "_index", np.array([r.index for r in fitted], dtype=np.int64))
-        object.__setattr__(self, "_heights", heights)
-        object.__setattr__(self, "_widths", widths)
-        object.__setattr__(self, "_mask", mask)
-        decay = QualityParams.from_dict(self.quality).as_array()
-        object.__setattr__(self, "_decay", decay)
+        (h0, h1, _), (w0, w1, _) = self.grid["height"], self.grid["width"]
+        arrays = TableArrays(
+            grid=np.array([h0, h1, w0, w1], dtype=float),
+            heights=heights,
+            widths=widths,
+            mask=mask,
+            ceiling=np.array([np.nan if c is None else c for c in ceiling], dtype=float),
+            bounds=bounds,
+            coefs=np.array([r.coefficients() for r in fitted]).reshape(-1, 6, 3),
+            region_index=np.array([r.index for r in fitted], dtype=np.int64),
+        )
+        object.__setattr__(self, "arrays", arrays)
+        object.__setattr__(self, "decay", QualityParams.from_dict(self.quality).as_array())
 
     @classmethod
     def from_store(cls, table_set: Any, region_rows: list[Any]) -> GraspTable:
@@ -101,61 +108,62 @@ class GraspTable:
             quality=params["quality"],
         )
 
+    def locate(self, height: float, width: float) -> Location:
+        """Where one size falls (one compiled call: microseconds)."""
+        t: TableArrays = self.arrays  # type: ignore[attr-defined]
+        in_grid, feasible, r = locate(t, float(height), float(width))
+        if r < 0:
+            return Location(bool(in_grid), bool(feasible), -1, None)
+        ref = np.empty(3)
+        surface_point(t, r, float(height), float(width), ref)
+        point = (float(ref[0]), float(ref[1]), float(ref[2]))
+        return Location(bool(in_grid), bool(feasible), int(t.region_index[r]), point)
+
+    def locate_many(self, heights: object, widths: object) -> Locations:
+        """Where each size falls, vectorised over (n,)."""
+        h, w = check_sizes(heights, widths)
+        n = h.shape[0]
+        out = Locations(
+            np.empty(n, dtype=np.bool_),
+            np.empty(n, dtype=np.bool_),
+            np.empty(n, dtype=np.int64),
+            np.empty((n, 3)),
+        )
+        locate_many(self.arrays, h, w, *out)  # type: ignore[attr-defined]
+        return out
+
     def in_grid(self, heights: object, widths: object) -> np.ndarray:
-        h = np.asarray(heights, dtype=float)
-        w = np.asarray(widths, dtype=float)
-        (h0, h1, _), (w0, w1, _) = self.grid["height"], self.grid["width"]
-        tol = 1e-12  # grid ends computed from floats: keep the end points inside
-        return (h >= h0 - tol) & (h <= h1 + tol) & (w >= w0 - tol) & (w <= w1 + tol)
+        return self.locate_many(heights, widths).in_grid
 
     def feasible(self, heights: object, widths: object) -> np.ndarray:
         """Inside the graspable domain: the grid samples at the corners of its cell are."""
-        h = np.atleast_1d(np.asarray(heights, dtype=float))
-        w = np.atleast_1d(np.asarray(widths, dtype=float))
-        i0, i1 = _cell(self._heights, h)  # type: ignore[attr-defined]
-        j0, j1 = _cell(self._widths, w)  # type: ignore[attr-defined]
-        m = self._mask  # type: ignore[attr-defined]
-        corners = m[i0, j0] & m[i0, j1] & m[i1, j0] & m[i1, j1]
-        return self.in_grid(h, w) & corners
+        return self.locate_many(heights, widths).feasible
 
     def region_of(self, heights: object, widths: object) -> np.ndarray:
         """Index of the fitted region holding each size, -1 where none does."""
-        h = np.atleast_1d(np.asarray(heights, dtype=float))[:, None]
-        w = np.atleast_1d(np.asarray(widths, dtype=float))[:, None]
-        b = self._bounds  # type: ignore[attr-defined]
-        # the part (3 below the part-3 ceiling, 2 above) first, then the rectangle
-        with np.errstate(invalid="ignore"):
-            ceiling = np.interp(w[:, 0], self._widths, self._ceiling)  # type: ignore[attr-defined]
-            part = np.where(h[:, 0] <= ceiling + 1e-12, 3.0, 2.0)[:, None]
-        inside = (h >= b[:, 0]) & (h < b[:, 1]) & (w >= b[:, 2]) & (w < b[:, 3])
-        inside &= part == b[:, 4]
-        found = inside.any(axis=1)
-        first = np.argmax(inside, axis=1)
-        return np.where(found, self._index[first], -1)  # type: ignore[attr-defined]
+        return self.locate_many(heights, widths).region
 
     def reference_points(self, heights: object, widths: object) -> FloatArray:
         """P_T-C (n, 3) from the region's surfaces; NaN rows where no region holds the size."""
-        h = np.atleast_1d(np.asarray(heights, dtype=float))
-        w = np.atleast_1d(np.asarray(widths, dtype=float))
-        region = self.region_of(h, w)
-        slot = np.searchsorted(self._index, region)  # type: ignore[attr-defined]
-        slot = np.clip(slot, 0, max(len(self._index) - 1, 0))  # type: ignore[attr-defined]
-        a = design_matrix(h, w)
-        out = np.full((h.size, 3), np.nan)
-        ok = region >= 0
-        if ok.any():
-            out[ok] = np.einsum("nk,nkc->nc", a[ok], self._coefs[slot[ok]])  # type: ignore[attr-defined,arg-type]
-        return out
+        return self.locate_many(heights, widths).reference
 
 
-def _cell(axis: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Indices of the grid points below and above x (equal when x is on the grid)."""
-    n = axis.size
-    tol = 1e-9  # m: a query on a grid point uses that point alone
-    above = np.clip(np.searchsorted(axis, x - tol), 0, n - 1)
-    on = np.abs(axis[above] - x) <= tol
-    below = np.where(on, above, np.clip(above - 1, 0, n - 1))
-    return below, above
+class Location(NamedTuple):
+    """Where one size falls: inside the grid, feasible, its region and P_T-C (m, in O)."""
+
+    in_grid: bool
+    feasible: bool
+    region: int  # -1: no fitted region holds it
+    reference: tuple[float, float, float] | None
+
+
+class Locations(NamedTuple):
+    """:class:`Location` for a batch, as arrays (n,), (n,), (n,), (n, 3)."""
+
+    in_grid: np.ndarray
+    feasible: np.ndarray
+    region: np.ndarray
+    reference: FloatArray
 
 
 # A table point that misses validity does so by a hair (a joint a fraction of a degree past its
@@ -180,15 +188,11 @@ def table_configurations(
     regions = np.empty(n, dtype=np.int64)
     valid = np.empty(n, dtype=np.bool_)
     table_solve_many(
+        table.arrays,  # type: ignore[attr-defined]
         h,
         w,
-        table._bounds,  # type: ignore[attr-defined]
-        table._coefs,  # type: ignore[attr-defined]
-        table._index,  # type: ignore[attr-defined]
-        table._widths,  # type: ignore[attr-defined]
-        table._ceiling,  # type: ignore[attr-defined]
         arrays_for(table.hand),
-        table._decay,  # type: ignore[attr-defined]
+        table.decay,  # type: ignore[attr-defined]
         out,
         regions,
         valid,

@@ -13,9 +13,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from service.api.answers import Pose, answer_from_row
-from service.api.served import Lookup, ScalarLookup, ServedTable, VectorLookup, checked_lookup
-from service.core.answer import grasp_answers, pose_matrix
+from service.api.served import Lookup, ServedTable
+from service.core.answer import Pose, grasp_answers
 from service.core.hand_model import load_hand
 from service.core.kernels import link_poses_batch
 from service.core.solver import solve_configurations
@@ -29,6 +28,16 @@ ARRAYS = arrays_for(HAND)
 TIP_RADIUS = load_hand(HAND).tip_radius
 FK_TOL = 1e-6  # m: the solver's contacts are exact up to its Newton tolerance (~1e-9)
 (H0, H1), (W0, W1) = minibuild.HEIGHT, minibuild.WIDTH
+
+
+def pose_matrix(position: Any, orientation: Any) -> np.ndarray:
+    """4x4 pose from a position and a quaternion [x, y, z, w], by scipy (the reference)."""
+    from scipy.spatial.transform import Rotation
+
+    m = np.eye(4)
+    m[:3, :3] = Rotation.from_quat(np.asarray(orientation, dtype=float)).as_matrix()
+    m[:3, 3] = np.asarray(position, dtype=float)
+    return m
 
 
 def random_sizes(
@@ -181,28 +190,43 @@ def test_oversized_batch_is_413(shared_client: TestClient) -> None:
 # --- the fast paths against the core ----------------------------------------------------------
 
 
-def test_answer_builder_equals_core_grasp_answers(mini_table: GraspTable) -> None:
+def test_answer_builder_matches_numpy_and_scipy(mini_table: GraspTable) -> None:
+    from scipy.spatial.transform import Rotation
+
     model = load_hand(HAND)
     heights, widths = random_sizes(30, seed=2, table=mini_table)
     refs = mini_table.reference_points(heights, widths)
     configs = solve_configurations(HAND, heights, widths, refs)
     rng = np.random.default_rng(0)
     for world in (None, random_pose(rng)):
-        matrix = None if world is None else pose_matrix(world["position"], world["orientation"])
-        pose = None if world is None else Pose.from_position_quaternion(
-            world["position"], world["orientation"]
-        )  # fmt: skip
-        expected = grasp_answers(
+        m = np.eye(4)
+        pose = None
+        if world is not None:
+            m[:3, :3] = Rotation.from_quat(world["orientation"]).as_matrix()
+            m[:3, 3] = world["position"]
+            pose = Pose.from_position_quaternion(world["position"], world["orientation"])
+        answers = grasp_answers(
             model, configs, method="table", table_version=3, regions=[2] * 30,
-            world_from_object=matrix,
+            world_from_object=pose,
         )  # fmt: skip
-        for k in range(30):
-            got = answer_from_row(
-                configs.rows[k].tolist(), float(heights[k]), float(widths[k]), hand=HAND,
-                root_link=model.root_link, joint_names=model.actuated_joint_names,
-                method="table", table_version=3, region=2, world_from_object=pose,
+        for k, got in enumerate(answers):
+            rot = m[:3, :3] @ configs.wrist_rotation[k]
+            quat = Rotation.from_matrix(rot).as_quat()
+            q_got = np.array(got["wrist"]["orientation"])
+            assert min(np.abs(q_got - quat).max(), np.abs(q_got + quat).max()) < 1e-12
+            np.testing.assert_allclose(
+                got["wrist"]["position"], m[:3, :3] @ configs.wrist_position[k] + m[:3, 3],
+                atol=1e-12,
             )  # fmt: skip
-            assert_same(got, expected[k])
+            for f, role in enumerate(["thumb", "index", "middle", "ring"]):
+                np.testing.assert_allclose(
+                    got["contacts"][role]["point"],
+                    m[:3, :3] @ configs.contacts[k, f] + m[:3, 3], atol=1e-12,
+                )  # fmt: skip
+            assert got["wrist"]["frame"] == ("object" if world is None else "world")
+            assert got["joints"]["position"] == configs.joints[k].tolist()
+            assert got["valid"] == bool(configs.valid[k])
+            assert got["region"] == 2 and got["table_version"] == 3
 
 
 def assert_same(got: Any, expected: Any, path: str = "") -> None:
@@ -231,51 +255,79 @@ GRID_H = np.round(H0 + minibuild.STEP * np.arange(7), 12).tolist()
 GRID_W = np.round(W0 + minibuild.STEP * np.arange(7), 12).tolist()
 
 
+def reference_locate(table: GraspTable, h: float, w: float) -> Lookup:
+    """The lookup rules written out plainly (slow reference for the compiled ``locate``)."""
+    (h0, h1, _), (w0, w1, _) = table.grid["height"], table.grid["width"]
+    in_grid = h0 - 1e-12 <= h <= h1 + 1e-12 and w0 - 1e-12 <= w <= w1 + 1e-12
+    heights = np.asarray(table.domain["heights"])
+    widths = np.asarray(table.domain["widths"])
+
+    def cell(axis: np.ndarray, x: float) -> tuple[int, int]:
+        near = np.flatnonzero(np.abs(axis - x) <= 1e-9)
+        if near.size:
+            return int(near[0]), int(near[0])
+        above = int(np.clip(np.searchsorted(axis, x), 0, axis.size - 1))
+        return max(above - 1, 0), above
+
+    mask = np.zeros((heights.size, widths.size), bool)
+    for j, runs in enumerate(table.domain["runs"]):
+        for first, count in runs:
+            mask[first : first + count, j] = True
+    (i0, i1), (j0, j1) = cell(heights, h), cell(widths, w)
+    feasible = in_grid and bool(mask[i0, j0] and mask[i0, j1] and mask[i1, j0] and mask[i1, j1])
+    ceiling = [np.nan if c is None else c for c in table.domain["part3_ceiling"]]
+    if j0 == j1 or w <= widths[0] or w >= widths[-1]:
+        c = ceiling[j1] if w > widths[0] else ceiling[0]
+    else:
+        a = (w - widths[j0]) / (widths[j1] - widths[j0])
+        c = ceiling[j0] + a * (ceiling[j1] - ceiling[j0])
+    part = 3 if not np.isnan(c) and h <= c + 1e-12 else 2
+    for r in table.regions:
+        (hl, hh), (wl, wh) = r.bounds["height"], r.bounds["width"]
+        if r.bounds.get("part", 3) == part and hl <= h < hh and wl <= w < wh:
+            t = np.array([h * h, w * w, h * w, h, w, 1.0])
+            ref = t @ r.coefficients()
+            return Lookup(in_grid, feasible, r.index, (ref[0], ref[1], ref[2]))
+    return Lookup(in_grid, feasible, -1, None)
+
+
 @settings(max_examples=300, deadline=None)
 @given(
     h=st.one_of(st.floats(H0 - 0.01, H1 + 0.01), st.sampled_from(GRID_H)),
     w=st.one_of(st.floats(W0 - 0.01, W1 + 0.01), st.sampled_from(GRID_W)),
     which=st.sampled_from(["mini", "ragged"]),
 )
-def test_scalar_lookups_equal_grasp_table(
+def test_compiled_lookup_follows_the_rules(
     mini_table: GraspTable, h: float, w: float, which: str
 ) -> None:
     table = mini_table if which == "mini" else ragged(mini_table)
-    got, expected = ScalarLookup(table)(h, w), VectorLookup(table)(h, w)
+    got, expected = table.locate(h, w), reference_locate(table, h, w)
     assert (got.in_grid, got.feasible, got.region) == (
         expected.in_grid,
         expected.feasible,
         expected.region,
     )
+    many = table.locate_many([h], [w])
+    assert (many.in_grid[0], many.feasible[0], many.region[0]) == (
+        got.in_grid,
+        got.feasible,
+        got.region,
+    )
     if expected.reference is None:
         assert got.reference is None
+        assert np.isnan(many.reference[0]).all()
     else:
         assert got.reference is not None
-        np.testing.assert_allclose(
-            np.array(got.reference), np.array(expected.reference), rtol=1e-12, atol=1e-15
-        )
+        np.testing.assert_allclose(got.reference, expected.reference, rtol=1e-12, atol=1e-15)
+        np.testing.assert_array_equal(many.reference[0], got.reference)
 
 
-def test_mini_table_has_regions_and_ceiling(mini_table: GraspTable) -> None:
+def test_mini_table_has_regions_of_both_parts(mini_table: GraspTable) -> None:
     # The property test above is only as good as the layouts it sees.
-    assert len([r for r in mini_table.regions if r.coef_x]) >= 2
-    assert isinstance(ServedTable.from_table(mini_table).lookup, ScalarLookup)
-    assert isinstance(ServedTable.from_table(ragged(mini_table)).lookup, ScalarLookup)
-
-
-def test_lookup_falls_back_to_the_table_when_unsure(
-    mini_table: GraspTable, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
-) -> None:
-    def unreadable(self: ScalarLookup, table: GraspTable) -> None:
-        raise KeyError("a domain key it does not know")
-
-    with monkeypatch.context() as patch:
-        patch.setattr(ScalarLookup, "__init__", unreadable)
-        assert isinstance(checked_lookup(mini_table), VectorLookup)  # a layout it cannot read
-    wrong = Lookup(True, True, 12345, (0.0, 0.0, 0.0))
-    monkeypatch.setattr(ScalarLookup, "__call__", lambda self, h, w: wrong)
-    assert isinstance(checked_lookup(mini_table), VectorLookup)  # a disagreement
-    assert caplog.text.count("serving it vectorised") == 2
+    fitted = [r for r in mini_table.regions if r.coef_x]
+    assert len(fitted) >= 2
+    assert {r.bounds.get("part", 3) for r in fitted} == {2, 3}
+    assert ServedTable.from_table(mini_table).lookup(0.03, 0.05) == mini_table.locate(0.03, 0.05)
 
 
 def test_fast_lane_answers_exactly_like_the_route(

@@ -166,3 +166,28 @@ def test_papers_fig10_case_runs_and_reports_its_allowed_height() -> None:
 
 def test_allowed_height_kernel_is_exported() -> None:
     assert callable(allowed_height)
+
+
+def test_cli_solve_prints_the_answer_and_refuses_ungraspable_sizes() -> None:
+    import json
+    import subprocess
+    import sys
+
+    ok = subprocess.run(
+        [sys.executable, "-m", "offline", "solve", "--height", "0.03", "--width", "0.05", "--json"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert ok.returncode == 0, ok.stderr
+    answer = json.loads(ok.stdout)
+    assert answer["valid"] and answer["method"] == "optimal"
+    assert answer["joints"]["name"][0] == "joint_0.0" and len(answer["joints"]["position"]) == 16
+    bad = subprocess.run(
+        [sys.executable, "-m", "offline", "solve", "--height", "0.1", "--width", "0.08"],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert bad.returncode == 3
+    assert "ungraspable" in bad.stderr

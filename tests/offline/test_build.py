@@ -179,7 +179,7 @@ def test_feasible_needs_every_corner_of_its_cell(built) -> None:
     table = _table(url, version)
     heights = np.asarray(table.domain["heights"])
     widths = np.asarray(table.domain["widths"])
-    mask = table._mask  # type: ignore[attr-defined]
+    mask = table.arrays.mask  # type: ignore[attr-defined]
     i, j = np.argwhere(mask)[len(np.argwhere(mask)) // 2]
     assert table.feasible([heights[i]], [widths[j]])[0]
     mid_h = (heights[i] + heights[i + 1]) / 2
