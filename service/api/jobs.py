@@ -18,6 +18,7 @@ import os
 import signal
 import subprocess
 import threading
+import time
 from datetime import timedelta
 from typing import Any
 
@@ -29,6 +30,7 @@ from service.store import repository
 from service.store.errors import TableSetImmutable
 from service.store.models import ACTIVE_JOB_STATES, BuildJob, JobState, TableSetStatus
 
+SHUTDOWN_GRACE = 5.0  # s: how long a stopping server waits for its builds to cancel
 log = logging.getLogger("service.jobs")
 
 # Rebuild parameters → builder options (metres, except workers).
@@ -194,5 +196,21 @@ class BuildRunner:
         return list(self._procs.values())
 
     def stop(self) -> None:
-        """Forget our children; builds go on (they run in their own sessions)."""
-        self._procs.clear()
+        """Cancel the builds this server started: SIGTERM (the builder marks its job
+        cancelled and fails its unfinished set), SIGKILL after ``SHUTDOWN_GRACE``, and the
+        job is ended here if the builder could not. A stopping server leaves no build running,
+        and a container's stop timeout (10 s by default) is not exceeded."""
+        procs = dict(self._procs)
+        for proc in procs.values():
+            self._signal(proc, signal.SIGTERM)
+        deadline = time.monotonic() + SHUTDOWN_GRACE
+        for job_id, proc in procs.items():
+            try:
+                proc.wait(timeout=max(deadline - time.monotonic(), 0.0))
+            except subprocess.TimeoutExpired:
+                self._signal(proc, signal.SIGKILL)
+                proc.wait()
+            self._procs.pop(job_id, None)
+            job = self._finish(job_id, JobState.CANCELLED, "cancelled: the server stopped")
+            self._metrics.build_jobs.labels(job.state).inc()
+            log.info("build stopped with the server", extra={"job": job_id, "state": job.state})

@@ -11,6 +11,7 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
+from service.api.app import create_app
 from service.store import db, repository
 from service.store.models import utcnow
 from tests.api.conftest import TOKEN, make_settings, serve, wait_for
@@ -250,3 +251,21 @@ def test_no_table_and_no_build_says_how_to_build(empty_url: str) -> None:
 
 def _mini_defaults() -> dict[str, Any]:
     return {"build_resolution": REBUILD["resolution"], "build_workers": 1}
+
+
+def test_a_stopping_server_cancels_its_build(
+    seeded_url: str, admin: dict[str, str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("FAKE_BUILD_MODE", "hang")
+    with TestClient(create_app(make_settings(seeded_url))) as client:
+        started = client.post("/admin/rebuild", headers=admin).json()
+        building = wait_building(client, admin, started["id"])
+        pid = building["pid"]
+    # the lifespan has ended: the builder is gone and its job and set are ended
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)
+    factory = db.make_session_factory(db.make_engine(seeded_url))
+    with factory.begin() as session:
+        ended = repository.get_job(session, started["id"])
+        assert ended.state == "cancelled"
+        assert repository.get_table_set(session, building["table_set_version"]).status == "failed"
