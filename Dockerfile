@@ -56,8 +56,9 @@ COPY alembic.ini ./
 COPY migrations ./migrations
 
 # PATH is spelt out, since the local stand-in base sets no PATH of its own.
-# The compiled kernels are cached at image build time in /opt/numba-cache (readable by the
-# user), so a new container answers without 15 s of compiling; matplotlib caches into /tmp.
+# The compiled kernels are cached at image build time in /opt/numba-cache, owned by the user
+# (numba needs its cache folder writable even to read it, and recompiles into it on another
+# CPU), so a new container answers without 15 s of compiling; matplotlib caches into /tmp.
 ENV PATH=/opt/venv/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin \
     VIRTUAL_ENV=/opt/venv \
     PYTHONUNBUFFERED=1 \
@@ -75,7 +76,7 @@ COPY --from=wheel /wheels /tmp/wheels
 RUN /opt/venv/bin/pip install --no-cache-dir --no-deps --no-index /tmp/wheels/*.whl \
     && rm -rf /tmp/wheels \
     && /opt/venv/bin/python -c "from service.core.search import optimal_configurations as o; o('allegro_right', [0.03], [0.05])" \
-    && chmod -R a+rX /opt/numba-cache
+    && chown -R 10001:10001 /opt/numba-cache
 
 USER 10001:10001
 VOLUME ["/data"]

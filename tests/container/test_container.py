@@ -238,19 +238,9 @@ def image(engine: Any) -> Any:
         engine.run("rmi", "-f", tag, check=False)
 
 
-SERVICE_ENTRY = Path(__file__).resolve().parents[2] / "service" / "__main__.py"
-
-
-@pytest.fixture(autouse=False)
-def service_exists() -> None:
-    # Work in progress: the image's CMD runs `python -m service` (issue 4, not landed yet).
-    if not SERVICE_ENTRY.exists():
-        pytest.skip("service/__main__.py does not exist yet: the image has nothing to serve")
-
-
 @pytest.mark.container
 def test_image_serves_runs_unprivileged_stops_gracefully_and_keeps_its_store(
-    service_exists: None, engine: Any, image: str
+    engine: Any, image: str
 ) -> None:
     # The image's declared contract.
     (meta,) = json.loads(engine.run("image", "inspect", image).stdout)
