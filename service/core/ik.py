@@ -77,7 +77,7 @@ def flex_from_distance(hand: HandArrays, f: int, distance: float) -> tuple[bool,
     phi = table_phi[i] + t * (table_phi[i + 1] - table_phi[i])
     c = hand.flex_centre[f]
     lengths = hand.finger_len[f]
-    for _ in range(3):  # from ~1e-6 rad: 1e-12 after one step, round-off after two
+    for _ in range(2):  # from ~1e-6 rad: 1e-12 after one step, round-off after two
         x, z, dx, dz = _flex_sum(lengths, phi)
         g = (x - c[0]) ** 2 + c[1] ** 2 + (z - c[2]) ** 2 - distance * distance
         dg = 2.0 * ((x - c[0]) * dx + (z - c[2]) * dz)

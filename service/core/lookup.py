@@ -33,6 +33,7 @@ class TableArrays(NamedTuple):
     bounds: FloatArray  # (R, 5) height lo, hi, width lo, hi, part
     coefs: FloatArray  # (R, 6, 3) surface coefficients, columns x, y, z
     region_index: np.ndarray  # (R,) region index of each row
+    raster: np.ndarray  # (2, n_h, n_w) region row per grid sample, parts 3 and 2; -1: none
 
 
 @njit(cache=True)
@@ -43,6 +44,16 @@ def _cell(axis: FloatArray, x: float) -> tuple[int, int]:
     if abs(axis[above] - x) <= POINT_TOL:
         return above, above
     return max(above - 1, 0), above
+
+
+@njit(cache=True)
+def _nearest(axis: FloatArray, x: float) -> int:
+    """Index of the grid line nearest x on a uniform axis (half-way rounds up), clipped."""
+    n = axis.shape[0]
+    if n == 1:
+        return 0
+    k = math.floor((x - axis[0]) / (axis[1] - axis[0]) + 0.5)
+    return min(max(k, 0), n - 1)
 
 
 @njit(cache=True)
@@ -70,7 +81,12 @@ def locate(t: TableArrays, h: float, w: float) -> tuple[bool, bool, int]:
     feasible = in_grid and m[i0, j0] and m[i0, j1] and m[i1, j0] and m[i1, j1]
     c = _ceiling_at(t, w)
     part = 3.0 if (not math.isnan(c)) and h <= c + EDGE_TOL else 2.0
-    for r in range(t.bounds.shape[0]):
+    # Regions tile each part in rectangles reaching half a step past their outer samples, so
+    # the region holding a size is the one of its nearest grid sample (then checked).
+    i = _nearest(t.heights, h)
+    j = _nearest(t.widths, w)
+    r = t.raster[0 if part == 3.0 else 1, i, j]
+    if r >= 0:
         b = t.bounds[r]
         if b[4] == part and b[0] <= h < b[1] and b[2] <= w < b[3]:
             return in_grid, feasible, r

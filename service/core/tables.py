@@ -70,6 +70,10 @@ class GraspTable:
             for first, count in runs:
                 mask[first : first + count, j] = True
         (h0, h1, _), (w0, w1, _) = self.grid["height"], self.grid["width"]
+        raster = np.full((2, heights.size, widths.size), -1, dtype=np.int64)
+        for row, r in enumerate(fitted):
+            (i0, i1), (j0, j1) = r.bounds["rows"], r.bounds["cols"]
+            raster[0 if r.bounds.get("part", 3) == 3 else 1, i0 : i1 + 1, j0 : j1 + 1] = row
         arrays = TableArrays(
             grid=np.array([h0, h1, w0, w1], dtype=float),
             heights=heights,
@@ -79,6 +83,7 @@ class GraspTable:
             bounds=bounds,
             coefs=np.array([r.coefficients() for r in fitted]).reshape(-1, 6, 3),
             region_index=np.array([r.index for r in fitted], dtype=np.int64),
+            raster=raster,
         )
         object.__setattr__(self, "arrays", arrays)
         object.__setattr__(self, "decay", QualityParams.from_dict(self.quality).as_array())
