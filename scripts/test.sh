@@ -7,6 +7,11 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install --quiet --upgrade pip
 .venv/bin/python -m pip install --quiet -e '.[dev]'
+# GRASP_TEST_POSTGRES=1 (CI sets it) also tests the store on a local PostgreSQL server.
+if [ "${GRASP_TEST_POSTGRES:-0}" = "1" ] && [ -z "${GRASP_TEST_POSTGRES_URL:-}" ]; then
+  GRASP_TEST_POSTGRES_URL=$(scripts/postgres-test-server.sh)
+  export GRASP_TEST_POSTGRES_URL
+fi
 .venv/bin/ruff check .
 .venv/bin/ruff format --check .
 .venv/bin/mypy service offline

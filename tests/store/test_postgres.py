@@ -1,0 +1,71 @@
+"""The store on PostgreSQL (several replicas share one): migrations, a build, the active pointer.
+
+Runs when ``GRASP_TEST_POSTGRES_URL`` names a database it may wipe (``.ci/run`` starts a local
+server for it through scripts/postgres-test-server.sh); skipped otherwise.
+"""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+from alembic.autogenerate import compare_metadata
+from alembic.runtime.migration import MigrationContext
+from sqlalchemy import text
+
+from offline.build import BuildParams, run_build
+from offline.grid import GridSpec
+from service.core.tables import GraspTable
+from service.store import db, repository
+from service.store.models import Base
+
+URL = os.environ.get("GRASP_TEST_POSTGRES_URL", "")
+pytestmark = pytest.mark.skipif(
+    not URL, reason="GRASP_TEST_POSTGRES_URL is not set (no PostgreSQL server to test against)"
+)
+
+
+@pytest.fixture
+def url() -> str:
+    engine = db.make_engine(URL)
+    with engine.begin() as connection:
+        connection.execute(text("DROP SCHEMA public CASCADE"))
+        connection.execute(text("CREATE SCHEMA public"))
+    engine.dispose()
+    return URL
+
+
+def test_migrations_round_trip_and_match_the_models(url: str) -> None:
+    db.upgrade_to_head(url)
+    db.downgrade(url, "base")
+    db.upgrade_to_head(url)
+    engine = db.make_engine(url)
+    with engine.connect() as connection:
+        context = MigrationContext.configure(connection, opts={"compare_type": True})
+        assert compare_metadata(context, Base.metadata) == []
+    engine.dispose()
+
+
+def test_two_builds_and_replicas_follow_the_pointer(url: str) -> None:
+    grid = GridSpec(0.004, 0.06, 0.008, 0.02, 0.1, 0.008)
+    first, _ = run_build(BuildParams(grid=grid, off_grid_samples=10, workers=1), url)
+    second, _ = run_build(BuildParams(grid=grid, off_grid_samples=10, workers=1), url)
+    replicas = [db.make_session_factory(db.make_engine(url)) for _ in range(2)]
+    for factory in replicas:
+        with factory.begin() as session:
+            assert repository.active_version(session, "allegro_right") == second
+    with replicas[0].begin() as session:
+        repository.activate(session, "allegro_right", first)  # rollback by one replica
+    tables = []
+    for factory in replicas:
+        with factory.begin() as session:
+            version = repository.active_version(session, "allegro_right")
+            assert version == first
+            tables.append(
+                GraspTable.from_store(
+                    repository.get_table_set(session, version),
+                    repository.load_regions(session, version),
+                )
+            )
+    assert tables[0].locate(0.02, 0.05) == tables[1].locate(0.02, 0.05)
+    assert tables[0].locate(0.02, 0.05).feasible
