@@ -225,9 +225,10 @@ def grasp_table_batch(
     h = np.array([r.height for r in requests], dtype=float)
     w = np.array([r.width for r in requests], dtype=float)
     out: list[BatchItem | None] = [None] * len(requests)
-    in_grid = table.in_grid(h, w)
-    feasible = table.feasible(h, w) & in_grid
-    region = table.region_of(h, w)
+    where = table.locate_many(h, w)
+    in_grid = where.in_grid
+    feasible = where.feasible & in_grid
+    region = where.region
     go = feasible & (region >= 0)
     for k in np.flatnonzero(~go).tolist():
         hk, wk = float(h[k]), float(w[k])
