@@ -29,7 +29,6 @@ from service.core.search import SearchParams, optimal_configurations
 from service.core.solver import solve_configurations
 from service.core.structure import arrays_for, with_limit_margin
 
-PRUNED = 7  # status of a sample not searched because lower heights were already infeasible
 WARM_FIRST_STEP = 0.001  # m: a warm start is within ~1 mm of the next optimum
 
 
@@ -86,7 +85,7 @@ def sweep_column(
     true_arrays = arrays_for(hand)
     arrays = with_limit_margin(true_arrays, limit_margin)
     rows = np.full((heights.size, ik.ROW), np.nan)
-    rows[:, ik.STATUS] = PRUNED
+    rows[:, ik.STATUS] = ik.PRUNED
     rows[:, ik.QUAL : ik.QUAL + 4] = 0.0
     evals = np.zeros(heights.size, dtype=np.int64)
     valid = np.zeros(heights.size, dtype=bool)

@@ -13,11 +13,10 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from service.core.ik import HALLOW, INLIM, OK, ROW, STATUS
+from service.core.ik import HALLOW, INLIM, NO_REGION, OK, ROW, STATUS
 from service.core.steps import solve_one
 from service.core.structure import FloatArray, HandArrays
 
-NO_REGION = 8  # status: no fitted region holds the size
 EDGE_TOL = 1e-12  # m: grid ends computed from floats count as inside
 POINT_TOL = 1e-9  # m: a query this close to a grid line uses that line alone
 

@@ -20,6 +20,8 @@ STATUS_TEXT = {
     ik.INDEX_UNREACHABLE: "the index finger cannot reach the fingers' face",
     ik.RING_UNREACHABLE: "the ring finger cannot reach the fingers' face",
     ik.BAD_INPUT: "height and width must be finite and positive",
+    ik.PRUNED: "not searched: lower heights of this width were already infeasible",
+    ik.NO_REGION: "no fitted region of the table holds this size",
 }
 
 
