@@ -30,7 +30,7 @@ from service.core.quality import QualityParams
 from service.core.search import SearchParams
 from service.core.tables import GraspTable, RegionFit
 from service.store import db, repository
-from service.store.models import JobState
+from service.store.models import JobState, TableSetStatus
 
 log = logging.getLogger("offline.build")
 HEARTBEAT_SECONDS = 1.0  # the server declares a job dead after GRASP_JOB_STALE_SECONDS
@@ -38,6 +38,26 @@ HEARTBEAT_SECONDS = 1.0  # the server declares a job dead after GRASP_JOB_STALE_
 
 class BuildCancelled(Exception):
     """The build was asked to stop (SIGTERM, or its job was cancelled)."""
+
+
+class BuildRejected(Exception):
+    """The table set failed validation, so it is not published."""
+
+
+def check_publishable(stats: dict[str, Any], threshold: float) -> None:
+    """DESIGN's bar for serving a set: fit error within the threshold at every sample, and a
+    valid configuration from the surfaces at every feasible sample."""
+    if stats["q_ratio_grid"].get("n", 0) == 0:
+        raise BuildRejected("no feasible sample on this grid")
+    if stats["max_fit_error"] > threshold:
+        raise BuildRejected(
+            f"fit error {stats['max_fit_error']:.3g} m exceeds the threshold {threshold:.3g} m"
+        )
+    if stats["n_invalid_from_surfaces"]:
+        raise BuildRejected(
+            f"{stats['n_invalid_from_surfaces']} feasible samples get no valid configuration "
+            "from the surfaces"
+        )
 
 
 @dataclass(frozen=True)
@@ -194,15 +214,13 @@ def run_build(
     report = JobReporter(factory, job_id)
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
-        summary = _build_and_publish(params, factory, version, report)
-        with factory.begin() as session:
-            repository.update_job(
-                session, job_id, state=JobState.SUCCEEDED, progress=1.0, message="published"
-            )
+        summary = _build_and_publish(params, factory, version, report, job_id)
         return version, summary
     except BaseException as exc:
         cancelled = isinstance(exc, BuildCancelled | KeyboardInterrupt)
         with factory.begin() as session:
+            if repository.get_table_set(session, version).status == TableSetStatus.READY:
+                raise  # published (and the job ended) in one transaction before the signal
             repository.fail_table_set(session, version, f"{type(exc).__name__}: {exc}")
             repository.update_job(
                 session,
@@ -216,7 +234,11 @@ def run_build(
 
 
 def _build_and_publish(
-    params: BuildParams, factory: sessionmaker[Session], version: int, report: JobReporter
+    params: BuildParams,
+    factory: sessionmaker[Session],
+    version: int,
+    report: JobReporter,
+    job_id: str,
 ) -> dict[str, Any]:
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -264,9 +286,7 @@ def _build_and_publish(
         quality=params.quality.as_dict(),
     )
     report(0.85, "validating off the grid", force=True)
-    stats["q_ratio_off_grid"] = off_grid_stats(
-        table, params.quality, params.search, params.off_grid_samples
-    )
+    stats["q_ratio_off_grid"] = off_grid_stats(table, params.quality, params.off_grid_samples)
     timings["validate_s"] = time.perf_counter() - t2
     t3 = time.perf_counter()
     report(0.9, "writing the table set", force=True)
@@ -281,8 +301,12 @@ def _build_and_publish(
         "threshold": params.threshold,
         "ceiling": "domain.part3_ceiling",
     }
-    with factory.begin() as session:  # ready + pointer flip: one transaction
+    check_publishable(stats, params.threshold)
+    with factory.begin() as session:  # ready, pointer flip and job end: one transaction
         repository.finish_table_set(session, version, stats, timings, domain, description)
         repository.activate(session, params.hand, version)
+        repository.update_job(
+            session, job_id, state=JobState.SUCCEEDED, progress=1.0, message="published"
+        )
     log.info("published table set %s: %s", version, stats)
     return {"version": version, "stats": stats, "timings": timings}

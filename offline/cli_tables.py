@@ -19,7 +19,7 @@ def _url(args: argparse.Namespace) -> str:
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
-    from offline.build import BuildCancelled, BuildParams, run_build
+    from offline.build import BuildCancelled, BuildParams, BuildRejected, run_build
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
     grid = GridSpec(
@@ -46,6 +46,9 @@ def _cmd_build(args: argparse.Namespace) -> int:
     except BuildCancelled as exc:
         print(f"build cancelled: {exc}", file=sys.stderr)
         return 4
+    except BuildRejected as exc:
+        print(f"build rejected, nothing published: {exc}", file=sys.stderr)
+        return 5
     except StoreError as exc:
         print(f"build refused: {exc}", file=sys.stderr)
         return 2

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from offline.sweep import SweepResult
+from service.core import ik
 from service.core.quality import QualityParams
 from service.core.solver import solve_configurations
 from service.core.surfaces import QuadraticSurface
@@ -75,14 +76,14 @@ def partition(
     heights = result.heights
     widths = result.widths
     feasible = result.valid
-    optimal_ref = result.rows[..., 70:73]
+    optimal_ref = result.rows[..., ik.REF : ik.REF + 3]
     n_h, n_w = feasible.shape
     region_of = np.full((n_h, n_w), -1)
     reference = np.full((n_h, n_w, 3), np.nan)
     q_table = np.full((n_h, n_w), np.nan)
     table_valid = np.zeros((n_h, n_w), dtype=bool)
     regions: list[RegionResult] = []
-    slack = result.rows[..., 67] - (heights + result.height_margin)
+    slack = result.rows[..., ik.HALLOW] - (heights + result.height_margin)
     part3 = feasible & (slack > SLACK)
     ceiling = np.array(
         [heights[part3[:, j], j].max() if part3[:, j].any() else np.nan for j in range(n_w)]

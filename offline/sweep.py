@@ -2,10 +2,12 @@
 
 Each width column is one task: heights ascend, the first is searched from step (i) with the
 probe lattice, and each next height starts from the previous optimum (warm start), so the
-optimum follows one continuous branch and the surfaces fit it. Feasibility is monotone in
-height (a configuration that leaves h' free inside the hand leaves every h < h' free), so a
-column stops after ``stop_after`` consecutive infeasible heights; the rest are stored as
-pruned. Tasks run on a ``concurrent.futures`` executor; results do not depend on it.
+optimum follows one continuous branch and the surfaces fit it. A column stops after
+``stop_after`` consecutive infeasible heights (taller objects are harder: a configuration
+that leaves h' free leaves every h < h' free, though the search need not find it); the rest
+are stored as pruned. Then :func:`fill_gaps` searches every infeasible sample next to a
+feasible one again from its neighbours' optima, which closes the gaps a lost branch leaves.
+Tasks run on a ``concurrent.futures`` executor; results do not depend on it.
 
 ``height_margin`` asks every sample for that much more free height than its grid height, so
 that sizes between grid samples, whose P_T-C the surfaces interpolate, still fit where the
@@ -183,7 +185,67 @@ def sweep(
             valid[:, col.j] = col.valid
             if progress is not None:
                 progress(done, len(futures))
+        fill_gaps(hand, heights, widths, rows, evals, valid, quality, search, limit_margin)
     finally:
         if own:
             pool.shutdown(cancel_futures=True)
     return SweepResult(grid, rows, evals, valid, height_margin)
+
+
+FILL_PASSES = 20  # each pass can reach one sample further from the samples found before
+
+
+def fill_gaps(
+    hand: str,
+    heights: np.ndarray,
+    widths: np.ndarray,
+    rows: np.ndarray,
+    evals: np.ndarray,
+    valid: np.ndarray,
+    quality: QualityParams,
+    search: SearchParams,
+    limit_margin: float = 0.0,
+) -> int:
+    """Search every infeasible sample next to a feasible one again, from each such
+    neighbour's optimum, until no sample changes; returns how many became feasible.
+
+    The column sweep stops climbing a width after a few misses and can lose its branch, which
+    leaves gaps (single samples, or the top of a column) where a configuration exists: this
+    pass closes them. Updates ``rows``, ``evals`` and ``valid`` (n_h, n_w) in place.
+    """
+    true_arrays = arrays_for(hand)
+    arrays = with_limit_margin(true_arrays, limit_margin)
+    warm = replace(search, first_step=min(WARM_FIRST_STEP, search.first_step))
+    tried: set[tuple[int, int, int, int]] = set()
+    gained = 0
+    n_h, n_w = valid.shape
+    for _ in range(FILL_PASSES):
+        pairs = []
+        for i, j in np.argwhere(~valid):
+            for di, dj in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+                a, b = i + di, j + dj
+                if 0 <= a < n_h and 0 <= b < n_w and valid[a, b] and (i, j, a, b) not in tried:
+                    pairs.append((int(i), int(j), int(a), int(b)))
+        if not pairs:
+            break
+        tried.update(pairs)
+        idx = np.array(pairs)
+        h = heights[idx[:, 0]]
+        w = widths[idx[:, 1]]
+        starts = rows[idx[:, 2], idx[:, 3], ik.REF : ik.REF + 3]
+        res = optimal_configurations(arrays, h, w, quality, warm, starts=starts)
+        found = res.configurations
+        if limit_margin:
+            found = solve_configurations(true_arrays, h, w, found.reference_points, quality)
+        changed = False
+        for k in np.argsort(-found.q):  # the best start of each sample first
+            i, j = idx[k, 0], idx[k, 1]
+            evals[i, j] += res.evaluations[k]
+            if found.valid[k] and not valid[i, j]:
+                rows[i, j] = found.rows[k]
+                valid[i, j] = True
+                gained += 1
+                changed = True
+        if not changed:
+            break
+    return gained

@@ -8,10 +8,10 @@ import numpy as np
 
 from offline.partition import PartitionResult
 from offline.sweep import SweepResult
+from service.core import ik
 from service.core.quality import QualityParams
-from service.core.search import SearchParams, optimal_configurations
 from service.core.solver import solve_configurations
-from service.core.tables import GraspTable, table_configurations
+from service.core.tables import GraspTable, optimal_with_table, table_configurations
 
 
 def ratio_stats(q_table: np.ndarray, q_opt: np.ndarray) -> dict[str, Any]:
@@ -30,7 +30,7 @@ def ratio_stats(q_table: np.ndarray, q_opt: np.ndarray) -> dict[str, Any]:
 
 def grid_stats(sweep: SweepResult, part: PartitionResult) -> dict[str, Any]:
     feasible = sweep.valid
-    q_opt = sweep.rows[..., 63][feasible]
+    q_opt = sweep.rows[..., ik.QUAL][feasible]
     return {
         "q_ratio_grid": ratio_stats(part.q_table[feasible], q_opt),
         "table_valid_fraction": float(part.table_valid[feasible].mean()) if feasible.any() else 0,
@@ -42,7 +42,6 @@ def grid_stats(sweep: SweepResult, part: PartitionResult) -> dict[str, Any]:
 def off_grid_stats(
     table: GraspTable,
     quality: QualityParams,
-    search: SearchParams,
     n: int = 200,
     seed: int = 0,
 ) -> dict[str, Any]:
@@ -65,10 +64,15 @@ def off_grid_stats(
         return {"n": 0}
     raw = solve_configurations(table.hand, h, w, table.reference_points(h, w), quality)
     served, refined = table_configurations(table, h, w)
-    opt = optimal_configurations(table.hand, h, w, quality, search).configurations
+    # The reference is what method="optimal" answers: the search from step (i) and from the
+    # table's P_T-C, the better kept. Sizes where even that finds no valid configuration have
+    # no reference; they are counted, not hidden.
+    opt = optimal_with_table(table, table.hand, h, w, quality)
     q_opt = np.where(opt.valid, opt.q, np.nan)
     stats = ratio_stats(np.where(served.valid, served.q, 0.0), q_opt)
     stats["surfaces_only"] = ratio_stats(np.where(raw.valid, raw.q, 0.0), q_opt)
+    stats["n_sizes"] = int(h.size)
+    stats["n_without_reference"] = int((~opt.valid).sum())
     stats["table_valid_fraction"] = float(served.valid.mean())
     stats["surfaces_only_valid_fraction"] = float(raw.valid.mean())
     stats["refined_fraction"] = float(refined.mean())

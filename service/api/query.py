@@ -18,7 +18,7 @@ from service.core import ik
 from service.core.answer import HEIGHT_TOL, Pose, answer_from_row, row_valid
 from service.core.hand_model import FINGER_ROLES
 from service.core.quality import QualityParams
-from service.core.solver import STATUS_TEXT, solve_configurations
+from service.core.solver import STATUS_TEXT
 from service.core.tables import optimal_with_table, table_configurations
 
 # The optimal search has no table grid to bound sizes; beyond 1 m no hand this service
@@ -129,8 +129,9 @@ def pose_of(request: Any) -> Pose | None:
 def table_row(served: ServedTable, h: float, w: float) -> tuple[Lookup, list[float]]:
     """Region, surfaces and steps (ii)–(vii) for one object: its lookup and solver row.
 
-    Raises ``out_of_range``, or ``ungraspable`` outside the domain or without a region; the
-    row may still be invalid (see :func:`refined_row`).
+    Raises ``out_of_range``, or ``ungraspable`` outside the domain or without a region. The
+    row is the core's online answer (``table_configurations``: refined by a short compiled
+    climb where the surfaces' P_T-C just misses validity) and may still be invalid.
     """
     found = served.lookup(h, w)
     if not found.in_grid:
@@ -139,16 +140,8 @@ def table_row(served: ServedTable, h: float, w: float) -> tuple[Lookup, list[flo
         raise outside_domain(served, h, w)
     if found.reference is None:
         raise no_region(served, h, w)
-    ref = np.array([found.reference])
-    configs = solve_configurations(served.hand.arrays, h, w, ref, served.quality)
-    return found, configs.rows[0].tolist()
-
-
-def refined_row(served: ServedTable, h: float, w: float) -> list[float]:
-    """The core's online answer where the surfaces' P_T-C just misses validity: a short
-    compiled climb from it (``service.core.tables.REFINE_SEARCH``, ≤ 120 solves, < 1 ms)."""
     configs, _ = table_configurations(served.table, [h], [w])
-    return configs.rows[0].tolist()  # type: ignore[no-any-return]
+    return found, configs.rows[0].tolist()
 
 
 def table_answer(
@@ -177,8 +170,6 @@ def table_query(state: Any, request: Any) -> dict[str, Any]:
         raise no_table(hand, state.runner.note)
     h, w = request.height, request.width
     found, row = table_row(served, h, w)
-    if not row_valid(row, h):
-        row = refined_row(served, h, w)
     return table_answer(served, h, w, found, row, pose_of(request))
 
 

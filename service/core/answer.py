@@ -17,8 +17,7 @@ from service.core.hand_model import FINGER_ROLES, HandModel
 from service.core.solver import STATUS_TEXT, Configurations
 
 Matrix3 = tuple[float, float, float, float, float, float, float, float, float]  # row-major
-# Solver round-off allowance on "allowed height >= height", as in Configurations.valid.
-HEIGHT_TOL = 1e-12
+HEIGHT_TOL = ik.HEIGHT_TOL  # as in Configurations.valid and the compiled table path
 
 
 @dataclass(frozen=True, slots=True)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 from numba import njit
 
-from service.core.ik import ROW
+from service.core.ik import HALLOW, HEIGHT_TOL, INLIM, OK, ROW, STATUS
 from service.core.steps import solve_one
 from service.core.structure import FloatArray, HandArrays
 
@@ -16,6 +16,15 @@ from service.core.structure import FloatArray, HandArrays
 # point often ends on a poor local maximum; 2 cm cells span the Allegro's reach in 5 cells.
 PROBE_CELL = 0.02
 PROBE_HALF = 2
+
+
+@njit(cache=True)
+def _score(height: float, q: float, row: FloatArray) -> float:
+    """What the search maximises: Q, with every valid configuration ranked above every
+    invalid one (Q ≤ 1, so valid ones score 1 + Q). Q's exponential tails past the ranges let
+    an out-of-range configuration outscore a valid one nearby; the search must not take it."""
+    valid = row[STATUS] == OK and row[INLIM] > 0.5 and row[HALLOW] >= height - HEIGHT_TOL
+    return q + 1.0 if valid and q > 0.0 else q
 
 
 @njit(cache=True)
@@ -67,7 +76,7 @@ def search_one(
     """
     best = np.empty(3)
     best[:] = start
-    q_best = solve_one(height, width, best, hand, decay, out, rot, pos, work)
+    q_best = _score(height, solve_one(height, width, best, hand, decay, out, rot, pos, work), out)
     evals = 1
     if probe:  # a lattice around the start: the Q landscape has many local maxima
         origin = best.copy()
@@ -79,6 +88,7 @@ def search_one(
                     trial[1] = origin[1] + j * PROBE_CELL
                     trial[2] = origin[2] + k * PROBE_CELL
                     q = solve_one(height, width, trial, hand, decay, scratch, rot, pos, work)
+                    q = _score(height, q, scratch)
                     evals += 1
                     if q > q_best:
                         q_best = q
@@ -97,6 +107,7 @@ def search_one(
                 trial[:] = best
                 trial[axis] += sign * step
                 q = solve_one(height, width, trial, hand, decay, scratch, rot, pos, work)
+                q = _score(height, q, scratch)
                 evals += 1
                 if q > q_cand:
                     q_cand = q

@@ -38,6 +38,7 @@ INDEX_UNREACHABLE, RING_UNREACHABLE, BAD_INPUT = 4, 5, 6
 PRUNED = 7  # offline: not searched, lower heights of its width were already infeasible
 NO_REGION = 8  # online: no fitted region of the table holds the size
 LIMIT_TOL = 1e-9  # rad: round-off allowance when testing a value against its range
+HEIGHT_TOL = 1e-12  # m: round-off allowance on "allowed height >= desired height"
 
 
 @njit(cache=True)

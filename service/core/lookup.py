@@ -13,7 +13,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from service.core.ik import HALLOW, INLIM, NO_REGION, OK, ROW, STATUS
+from service.core.ik import HALLOW, HEIGHT_TOL, INLIM, NO_REGION, OK, ROW, STATUS
 from service.core.steps import solve_one
 from service.core.structure import FloatArray, HandArrays
 
@@ -70,7 +70,8 @@ def locate(t: TableArrays, h: float, w: float) -> tuple[bool, bool, int]:
     """(inside the grid, feasible, region row or -1) of one size.
 
     Feasible: every grid sample at the corners of its cell is. Region: the part first (3 up
-    to the part-3 ceiling at this width, 2 above), then the first rectangle holding the size.
+    to the part-3 ceiling at this width, 2 above), then the region of the nearest grid sample
+    in that part whose rectangle holds the size, else the other part's.
     """
     g = t.grid
     in_grid = g[0] - EDGE_TOL <= h <= g[1] + EDGE_TOL and g[2] - EDGE_TOL <= w <= g[3] + EDGE_TOL
@@ -84,11 +85,14 @@ def locate(t: TableArrays, h: float, w: float) -> tuple[bool, bool, int]:
     # the region holding a size is the one of its nearest grid sample (then checked).
     i = _nearest(t.heights, h)
     j = _nearest(t.widths, w)
-    r = t.raster[0 if part == 3.0 else 1, i, j]
-    if r >= 0:
-        b = t.bounds[r]
-        if b[4] == part and b[0] <= h < b[1] and b[2] <= w < b[3]:
-            return in_grid, feasible, r
+    # Near the ceiling the interpolated part and the nearest sample's can differ: then the
+    # other part's region holding the size serves.
+    for p in (part, 5.0 - part):
+        r = t.raster[0 if p == 3.0 else 1, i, j]
+        if r >= 0:
+            b = t.bounds[r]
+            if b[0] <= h < b[1] and b[2] <= w < b[3]:
+                return in_grid, feasible, r
     return in_grid, feasible, -1
 
 
@@ -157,7 +161,7 @@ def table_solve_many(
         surface_point(t, r, h, w, tc)
         solve_one(h, w, tc, hand, decay, out[s], rot, pos, work)
         regions[s] = t.region_index[r]
-        valid[s] = out[s, STATUS] == OK and out[s, INLIM] > 0.5 and out[s, HALLOW] >= h - 1e-12
+        valid[s] = out[s, STATUS] == OK and out[s, INLIM] > 0.5 and out[s, HALLOW] >= h - HEIGHT_TOL
 
 
 __all__ = ["NO_REGION", "ROW", "TableArrays", "locate", "locate_many", "table_solve_many"]

@@ -99,7 +99,7 @@ class Configurations:
         return (
             (self.status == ik.OK)
             & self.within_limits
-            & (self.allowed_height >= self.heights - 1e-12)
+            & (self.allowed_height >= self.heights - ik.HEIGHT_TOL)
         )
 
     def take(self, index: np.ndarray | slice | int) -> Configurations:

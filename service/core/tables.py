@@ -183,8 +183,9 @@ def table_configurations(
     """The online answer: P_T-C from the surfaces, then steps (ii)–(vii), compiled in one call.
 
     With ``refine``, sizes whose table configuration is not valid are refined by a short
-    greedy search started at the table's P_T-C (no probe lattice); returns the configurations
-    and the mask of refined sizes. Rows of sizes outside every region have status
+    greedy search started at the table's P_T-C (no probe lattice), then, where still not
+    valid, by the full greedy search from it; returns the configurations and the mask of
+    refined sizes. Rows of sizes outside every region have status
     ``NO_REGION``.
     """
     h, w = check_sizes(heights, widths)
@@ -204,15 +205,19 @@ def table_configurations(
     )
     refined = ~valid & (regions >= 0) & refine
     if refined.any():
-        better = optimal_configurations(
-            table.hand,
-            h[refined],
-            w[refined],
-            QualityParams.from_dict(table.quality),
-            REFINE_SEARCH,
-            starts=out[refined, REF : REF + 3],
-        ).configurations
-        out[refined] = better.rows
+        quality = QualityParams.from_dict(table.quality)
+        idx = np.flatnonzero(refined)
+        starts = out[idx, REF : REF + 3].copy()
+        # a short climb first; where that is not enough, the full search from the same start
+        for search in (REFINE_SEARCH, SearchParams()):
+            better = optimal_configurations(
+                table.hand, h[idx], w[idx], quality, search, starts=starts
+            ).configurations
+            out[idx] = better.rows
+            idx = idx[~better.valid]
+            starts = starts[~better.valid]
+            if idx.size == 0:
+                break
     return Configurations(h, w, out), refined
 
 
