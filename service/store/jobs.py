@@ -14,7 +14,7 @@ from collections.abc import Mapping
 from datetime import datetime, timedelta
 from typing import Any
 
-from sqlalchemy import and_, or_, select, update
+from sqlalchemy import and_, or_, select, text, update
 from sqlalchemy.orm import Session
 
 from service.store import convert
@@ -56,7 +56,13 @@ def create_job(
     session: Session, hand: str, params: Mapping[str, Any], *, job_id: str | None = None
 ) -> BuildJob:
     """A new ``queued`` job for ``hand``; ``JobAlreadyRunning`` while another is queued or
-    running (run ``mark_stale_jobs_failed`` first to clear builds that died)."""
+    running (run ``mark_stale_jobs_failed`` first to clear builds that died).
+
+    The check and the insert are serialised across processes (replicas, several workers):
+    the transaction first takes the database's write lock (SQLite) or an advisory lock
+    (PostgreSQL), so two concurrent requests cannot both see "no build" and both insert.
+    """
+    _lock_job_creation(session)
     busy = running_job(session)
     if busy is not None:
         raise JobAlreadyRunning(busy.id)
@@ -70,6 +76,19 @@ def create_job(
     session.add(job)
     session.flush()
     return job
+
+
+JOB_LOCK_KEY = 0x6A6F6273  # any constant: names the advisory lock of job creation
+
+
+def _lock_job_creation(session: Session) -> None:
+    dialect = session.get_bind().dialect.name
+    if dialect == "postgresql":
+        session.execute(text("SELECT pg_advisory_xact_lock(:key)"), {"key": JOB_LOCK_KEY})
+    elif dialect == "sqlite":
+        # A write, even one that changes nothing, takes SQLite's write lock until commit;
+        # another writer waits (busy_timeout) and then sees this transaction's job.
+        session.execute(update(BuildJob).where(BuildJob.id == "").values(progress=0.0))
 
 
 def get_job(session: Session, job_id: str) -> BuildJob:

@@ -69,3 +69,28 @@ def test_two_builds_and_replicas_follow_the_pointer(url: str) -> None:
             )
     assert tables[0].locate(0.02, 0.05) == tables[1].locate(0.02, 0.05)
     assert tables[0].locate(0.02, 0.05).feasible
+
+
+def test_job_creation_is_serialised_across_replicas(url: str) -> None:
+    import threading
+    import time
+
+    from service.store.errors import JobAlreadyRunning
+
+    db.upgrade_to_head(url)
+    first = db.make_session_factory(db.make_engine(url))
+    second = db.make_session_factory(db.make_engine(url))
+    created = threading.Event()
+
+    def slow_creator() -> None:
+        with first.begin() as session:
+            repository.create_job(session, "allegro_right", {})
+            created.set()
+            time.sleep(0.5)
+
+    thread = threading.Thread(target=slow_creator)
+    thread.start()
+    created.wait(5)
+    with pytest.raises(JobAlreadyRunning), second.begin() as session:
+        repository.create_job(session, "allegro_right", {})
+    thread.join()

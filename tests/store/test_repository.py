@@ -413,3 +413,36 @@ def test_a_job_that_never_heartbeat_is_stale_by_its_age(factory: sessionmaker[Se
             job.id
         ]
         assert repository.get_job(session, "f" * 32).state == "succeeded"
+
+
+def test_job_creation_is_serialised_across_connections(tmp_path) -> None:
+    import threading
+    import time
+
+    from service.store import db, repository
+    from service.store.errors import JobAlreadyRunning
+
+    url = f"sqlite:///{tmp_path / 'jobs.db'}"
+    db.upgrade_to_head(url)
+    first = db.make_session_factory(db.make_engine(url))
+    second = db.make_session_factory(db.make_engine(url))
+    created = threading.Event()
+    outcome: list[str] = []
+
+    def slow_creator() -> None:
+        with first.begin() as session:
+            repository.create_job(session, "allegro_right", {})
+            created.set()
+            time.sleep(0.5)  # still uncommitted while the other process asks
+
+    thread = threading.Thread(target=slow_creator)
+    thread.start()
+    created.wait(5)
+    try:
+        with second.begin() as session:
+            repository.create_job(session, "allegro_right", {})
+        outcome.append("created")
+    except JobAlreadyRunning:
+        outcome.append("refused")
+    thread.join()
+    assert outcome == ["refused"]
