@@ -67,6 +67,7 @@ class BuildParams:
     quality: QualityParams = field(default_factory=QualityParams)
     search: SearchParams = field(default_factory=SearchParams)
     threshold: float = 0.001  # m: the fit error allowed at every sample
+    max_regions: int = 1000  # the partition stops cutting here (the set then fails the gate)
     height_margin: float = 0.0005  # m: extra free height asked of every sample (offline/sweep)
     limit_margin: float = 0.0  # rad: the search keeps this far inside every range (offline/sweep)
     workers: int | None = None
@@ -80,6 +81,7 @@ class BuildParams:
             "quality": self.quality.as_dict(),
             "search": self.search.as_dict(),
             "threshold": self.threshold,
+            "max_regions": self.max_regions,
             "height_margin": self.height_margin,
             "limit_margin": self.limit_margin,
             "workers": self.workers,
@@ -256,7 +258,7 @@ def _build_and_publish(
     timings["sweep_s"] = time.perf_counter() - t0
     t1 = time.perf_counter()
     report(0.8, "partitioning and fitting", force=True)
-    part = partition(sw, params.hand, params.quality, params.threshold)
+    part = partition(sw, params.hand, params.quality, params.threshold, params.max_regions)
     timings["partition_s"] = time.perf_counter() - t1
     t2 = time.perf_counter()
     regions = region_rows(params.grid, part)

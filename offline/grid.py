@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+MAX_SAMPLES = 1_000_000  # as the admin endpoint allows
+
 
 @dataclass(frozen=True)
 class GridSpec:
@@ -31,6 +33,11 @@ class GridSpec:
                 )
             if (hi - lo) / step > 100_000:
                 raise ValueError(f"{axis}: more than 100,000 grid points")
+        if self.shape[0] * self.shape[1] > MAX_SAMPLES:
+            raise ValueError(
+                f"{self.shape[0] * self.shape[1]:,} samples; at most {MAX_SAMPLES:,} "
+                "(25 times the paper's 40,000)"
+            )
 
     @classmethod
     def with_resolution(cls, step: float, lo: float = 0.001, hi: float = 0.200) -> GridSpec:

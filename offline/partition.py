@@ -70,7 +70,7 @@ def partition(
     hand: str,
     quality: QualityParams,
     threshold: float = 0.001,
-    max_regions: int = 400,
+    max_regions: int = 1000,
 ) -> PartitionResult:
     """Partition ``result``'s feasible samples; see the module docstring."""
     heights = result.heights

@@ -286,6 +286,9 @@ class SamplePage(BaseModel):
 # --- admin -----------------------------------------------------------------------------------
 
 
+MAX_GRID_SAMPLES = 1_000_000
+
+
 class RebuildRequest(_Inbound):
     """Build parameters; omitted ones take the server's (resolution, workers) or the
     builder's defaults."""

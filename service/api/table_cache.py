@@ -9,6 +9,7 @@ activation through the API.
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import threading
 from collections.abc import Iterable
@@ -69,7 +70,16 @@ class TableCache:
         try:
             table_set = repository.get_table_set(session, version)
             regions = repository.load_regions(session, version)
-            return ServedTable.from_table(GraspTable.from_store(table_set, regions))
+            served = ServedTable.from_table(GraspTable.from_store(table_set, regions))
+            shipped = hashlib.sha256(served.hand.model.to_json().encode()).hexdigest()
+            if table_set.hand_sha256 != shipped:
+                # Answers are solved with the shipped model: they stay kinematically exact,
+                # but the surfaces were fitted for the other one. Rebuild to match.
+                log.warning(
+                    "table set built for another version of the hand model",
+                    extra={"hand": hand, "version": version},
+                )
+            return served
         except Exception:
             # Keep serving the previous set; a broken set is reported once, not every poll.
             log.exception("cannot load table set", extra={"hand": hand, "version": version})

@@ -269,3 +269,11 @@ def test_a_stopping_server_cancels_its_build(
         ended = repository.get_job(session, started["id"])
         assert ended.state == "cancelled"
         assert repository.get_table_set(session, building["table_set_version"]).status == "failed"
+
+
+def test_rebuild_refuses_a_grid_too_large_to_build(
+    client: TestClient, admin: dict[str, str]
+) -> None:
+    r = client.post("/admin/rebuild", headers=admin, json={"resolution": 1e-6})
+    assert r.status_code == 422
+    assert r.json()["field"] == "resolution" and "samples" in r.json()["message"]

@@ -5,7 +5,6 @@ import pytest
 
 from service.core import ik
 from service.core.hand_model import HandModel
-from service.core.kernels import allowed_height
 from service.core.quality import QualityParams, height_quality, joint_quality, tip_quality
 from service.core.search import SearchParams, initial_references, optimal_configurations
 from service.core.solver import solve_configurations
@@ -95,19 +94,35 @@ def test_quality_is_the_product_of_its_factors(model: HandModel, optimal) -> Non
         assert c.q[s] == pytest.approx(q_hand * q_tips * q_h)
 
 
-def test_allowed_height_against_sampled_boxes(model: HandModel, optimal) -> None:
+def test_allowed_height_is_the_exact_lowest_point_of_the_boxes_over_the_object(
+    model: HandModel, optimal
+) -> None:
+    from scipy.optimize import linprog
+    from scipy.spatial.transform import Rotation
+
     c = optimal.configurations
     for s in range(c.n):
+        poses = reference.link_poses(model, c.joints[s])
         half = c.widths[s] / 2
         lowest = np.inf
-        for pts in reference.box_points(model, c.joints[s], n=25):
-            obj = pts @ c.wrist_rotation[s].T + c.wrist_position[s]
-            inside = np.abs(obj[:, 0]) <= half
-            if inside.any():
-                lowest = min(lowest, obj[inside, 2].min())
-        # the exact clip is at most one sampling cell below the sampled minimum
-        assert c.allowed_height[s] <= max(lowest, 0.0) + 1e-12
-        assert c.allowed_height[s] >= max(lowest, 0.0) - 0.004
+        for b in model.boxes:
+            link = poses[b.link]
+            rot = c.wrist_rotation[s] @ link[:3, :3] @ Rotation.from_euler("xyz", b.rpy).as_matrix()
+            centre = c.wrist_rotation[s] @ (link[:3, :3] @ b.xyz + link[:3, 3])
+            centre = centre + c.wrist_position[s]
+            axes = rot * (np.asarray(b.size) / 2)  # columns: half edges in O
+            # lowest z of the box inside the column |x| <= w/2: a linear programme in the
+            # box's own coordinates u in [-1, 1]^3
+            res = linprog(
+                axes[2],
+                A_ub=np.array([axes[0], -axes[0]]),
+                b_ub=np.array([half - centre[0], half + centre[0]]),
+                bounds=[(-1, 1)] * 3,
+            )
+            if res.status == 0:
+                lowest = min(lowest, centre[2] + res.fun)
+        expected = min(max(lowest, 0.0), 1.0)  # none over the object: reported as 1 m
+        assert c.allowed_height[s] == pytest.approx(expected, abs=1e-9)
 
 
 def test_unreachable_targets_score_zero(model: HandModel) -> None:
@@ -162,10 +177,6 @@ def test_papers_fig10_case_runs_and_reports_its_allowed_height() -> None:
     assert not c.valid[0]
     lower = optimal_configurations("allegro_right", [0.010], [0.080]).configurations
     assert lower.valid[0] and lower.allowed_height[0] >= 0.010
-
-
-def test_allowed_height_kernel_is_exported() -> None:
-    assert callable(allowed_height)
 
 
 def test_cli_solve_prints_the_answer_and_refuses_ungraspable_sizes() -> None:

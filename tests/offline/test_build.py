@@ -203,8 +203,11 @@ def test_off_grid_table_answers_are_refined_when_needed(built) -> None:
     np.testing.assert_array_equal(refined, ~raw.valid)
     np.testing.assert_array_equal(configs.rows[~refined], raw.rows[~refined])
     assert configs.valid.mean() >= raw.valid.mean()
-    assert configs.valid.mean() > 0.9
-    assert summary["stats"]["q_ratio_off_grid"]["table_valid_fraction"] > 0.85
+    assert configs.valid.mean() >= 0.95
+    off_grid = summary["stats"]["q_ratio_off_grid"]
+    assert off_grid["table_valid_fraction"] >= 0.95
+    assert off_grid["median"] >= 0.97
+    assert off_grid["n_without_reference"] <= 2
 
 
 def test_optimal_with_table_is_never_worse_than_the_cold_search(built) -> None:
@@ -226,3 +229,26 @@ def test_optimal_with_table_is_never_worse_than_the_cold_search(built) -> None:
     both = best.valid & cold.valid
     assert (best.q[both] >= cold.q[both] - 1e-12).all()
     assert best.valid.mean() >= 0.9
+
+
+def test_the_feasible_domain_has_no_holes(built) -> None:
+    url, version, _ = built
+    table = _table(url, version)
+    runs = table.domain["runs"]
+    assert sum(len(r) > 0 for r in runs) > 5
+    assert all(len(r) <= 1 for r in runs), [r for r in runs if len(r) > 1]
+
+
+def test_a_set_that_fails_validation_is_not_published(built) -> None:
+    from offline.build import BuildRejected
+
+    url, version, _ = built
+    before = _db_digest(url)
+    with pytest.raises(BuildRejected, match="exceeds the threshold"):
+        # one region cannot follow the whole domain within 10 µm
+        run_build(_params(threshold=1e-5, max_regions=1), url)
+    assert _db_digest(url) == before
+    factory = db.make_session_factory(db.make_engine(url))
+    with factory.begin() as s:
+        assert repository.list_table_sets(s)[-1].status == "failed"
+        assert repository.active_version(s, "allegro_right") == version

@@ -11,7 +11,7 @@ from service.api.deps import AdminDep, SessionDep, StateDep
 from service.api.errors import ApiError, error_responses
 from service.api.query import resolve_hand
 from service.api.routers.tables import Version
-from service.api.schemas import ActivateResponse, JobOut, RebuildRequest
+from service.api.schemas import MAX_GRID_SAMPLES, ActivateResponse, JobOut, RebuildRequest
 from service.store import repository
 from service.store.models import BuildJob
 
@@ -51,6 +51,16 @@ def _check_bounds(body: RebuildRequest) -> None:
                 422, "invalid_value", f"{axis}_min ({lo} m) must be below {axis}_max ({hi} m)",
                 f"{axis}_min",
             )  # fmt: skip
+    # The builder's defaults where a value is omitted: heights and widths 1..200 mm, 1 mm.
+    step = body.resolution or 0.001
+    n_h = int(((body.height_max or 0.2) - (body.height_min or 0.001)) / step) + 1
+    n_w = int(((body.width_max or 0.2) - (body.width_min or 0.001)) / step) + 1
+    if n_h * n_w > MAX_GRID_SAMPLES:
+        raise ApiError(
+            422, "invalid_value",
+            f"resolution {step} m makes a grid of {n_h * n_w:,} samples; at most "
+            f"{MAX_GRID_SAMPLES:,} (25 times the paper's 40,000)", "resolution",
+        )  # fmt: skip
 
 
 @router.post(
