@@ -19,7 +19,7 @@ from service.core.answer import HEIGHT_TOL, Pose, answer_from_row, row_valid
 from service.core.hand_model import FINGER_ROLES
 from service.core.quality import QualityParams
 from service.core.solver import STATUS_TEXT
-from service.core.tables import optimal_with_table, table_configurations
+from service.core.tables import optimal_with_table, table_configuration, table_configurations
 
 # The optimal search has no table grid to bound sizes; beyond 1 m no hand this service
 # ships reaches around an object, and the search would only spend its budget failing.
@@ -140,8 +140,8 @@ def table_row(served: ServedTable, h: float, w: float) -> tuple[Lookup, list[flo
         raise outside_domain(served, h, w)
     if found.reference is None:
         raise no_region(served, h, w)
-    configs, _ = table_configurations(served.table, [h], [w])
-    return found, configs.rows[0].tolist()
+    row, _, _ = table_configuration(served.table, h, w)
+    return found, row.tolist()
 
 
 def table_answer(

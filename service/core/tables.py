@@ -185,10 +185,31 @@ def table_configurations(
     With ``refine``, sizes whose table configuration is not valid are refined by a short
     greedy search started at the table's P_T-C (no probe lattice), then, where still not
     valid, by the full greedy search from it; returns the configurations and the mask of
-    refined sizes. Rows of sizes outside every region have status
-    ``NO_REGION``.
+    refined sizes. Rows of sizes outside every region have status ``NO_REGION``.
     """
     h, w = check_sizes(heights, widths)
+    out, regions, valid = _solve(table, h, w)
+    refined = ~valid & (regions >= 0) & refine
+    if refined.any():
+        _refine(table, h, w, out, np.flatnonzero(refined))
+    return Configurations(h, w, out), refined
+
+
+def table_configuration(
+    table: GraspTable, height: float, width: float
+) -> tuple[FloatArray, int, bool]:
+    """:func:`table_configurations` for one size, without the batch's array handling:
+    (the solver row (ROW,), the region or -1, whether it was refined)."""
+    h = np.array([float(height)])
+    w = np.array([float(width)])
+    out, regions, valid = _solve(table, h, w)
+    refined = bool(not valid[0] and regions[0] >= 0)
+    if refined:
+        _refine(table, h, w, out, np.array([0]))
+    return out[0], int(regions[0]), refined
+
+
+def _solve(table: GraspTable, h: FloatArray, w: FloatArray) -> tuple[FloatArray, Any, Any]:
     n = h.shape[0]
     out = np.empty((n, ROW))
     regions = np.empty(n, dtype=np.int64)
@@ -203,22 +224,23 @@ def table_configurations(
         regions,
         valid,
     )
-    refined = ~valid & (regions >= 0) & refine
-    if refined.any():
-        quality = QualityParams.from_dict(table.quality)
-        idx = np.flatnonzero(refined)
-        starts = out[idx, REF : REF + 3].copy()
-        # a short climb first; where that is not enough, the full search from the same start
-        for search in (REFINE_SEARCH, SearchParams()):
-            better = optimal_configurations(
-                table.hand, h[idx], w[idx], quality, search, starts=starts
-            ).configurations
-            out[idx] = better.rows
-            idx = idx[~better.valid]
-            starts = starts[~better.valid]
-            if idx.size == 0:
-                break
-    return Configurations(h, w, out), refined
+    return out, regions, valid
+
+
+def _refine(table: GraspTable, h: FloatArray, w: FloatArray, out: FloatArray, idx: Any) -> None:
+    """Rows ``idx`` of ``out``: a short climb from their P_T-C first; where that is not
+    enough, the full greedy search from the same start."""
+    quality = QualityParams.from_dict(table.quality)
+    starts = out[idx, REF : REF + 3].copy()
+    for search in (REFINE_SEARCH, SearchParams()):
+        better = optimal_configurations(
+            table.hand, h[idx], w[idx], quality, search, starts=starts
+        ).configurations
+        out[idx] = better.rows
+        idx = idx[~better.valid]
+        starts = starts[~better.valid]
+        if idx.size == 0:
+            break
 
 
 def optimal_with_table(
