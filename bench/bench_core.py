@@ -12,7 +12,7 @@ import numpy as np
 from service.core.search import optimal_configurations
 from service.core.solver import solve_configurations
 from service.core.structure import arrays_for
-from service.core.tables import GraspTable, table_configurations
+from service.core.tables import GraspTable, table_configuration, table_configurations
 
 
 def main() -> None:
@@ -74,13 +74,15 @@ def table_path(optimal_s: float) -> None:
     table_configurations(table, h[:2], w[:2])
     times = []
     for k in range(5000):
+        hk, wk = float(h[k]), float(w[k])
         t0 = time.perf_counter()
-        table_configurations(table, h[k : k + 1], w[k : k + 1])
+        table_configuration(table, hk, wk)
         times.append(time.perf_counter() - t0)
     med = float(np.median(times))
     print(
         f"one object by the table (lookup + surfaces + steps ii-vii, refinement when needed):"
-        f" median {med * 1e6:.1f} us, p99 {np.percentile(times, 99) * 1e6:.1f} us;"
+        f" median {med * 1e6:.1f} us, mean {np.mean(times) * 1e6:.1f} us,"
+        f" p99 {np.percentile(times, 99) * 1e6:.1f} us;"
         f" optimal search / table = {optimal_s / med:,.0f}x"
     )
     t0 = time.perf_counter()
