@@ -38,7 +38,6 @@ class RegionResult:
     max_error: np.ndarray  # (3,) metres
     rms_error: np.ndarray  # (3,)
     n_samples: int
-    n_invalid: int  # feasible samples whose surface P_T-C gives no valid configuration
     part: int = 3  # the paper's part 3 (width-dominated) or 2 (height-dominated)
 
 
@@ -130,7 +129,6 @@ def partition(
                     max_error=err.max(axis=0),
                     rms_error=np.sqrt((err**2).mean(axis=0)),
                     n_samples=int(mask.sum()),
-                    n_invalid=int((~ok).sum()),
                     part=part,
                 )
             )

@@ -13,14 +13,14 @@ import numpy as np
 from service.core.hand_model import HandModel
 from service.core.kernels import link_poses_batch
 from service.core.solver import Configurations
-from service.core.structure import hand_arrays
+from service.core.structure import arrays_for
 
 _EDGES = [(a, b) for a, b in itertools.combinations(range(8), 2) if bin(a ^ b).count("1") == 1]
 
 
 def box_corners(model: HandModel, configs: Configurations, i: int = 0) -> list[np.ndarray]:
     """(8, 3) corners of every collision box in the object frame for configuration ``i``."""
-    arrays = hand_arrays(model)
+    arrays = arrays_for(model.name)
     poses = link_poses_batch(configs.joints[i : i + 1], arrays)[0]
     wr = configs.wrist_rotation[i]
     wp = configs.wrist_position[i]

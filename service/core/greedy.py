@@ -8,6 +8,7 @@ import numpy as np
 from numba import njit
 
 from service.core.ik import HALLOW, HEIGHT_TOL, INLIM, OK, ROW, STATUS
+from service.core.kernels import pose_scratch
 from service.core.steps import solve_one
 from service.core.structure import FloatArray, HandArrays
 
@@ -25,6 +26,23 @@ def _score(height: float, q: float, row: FloatArray) -> float:
     an out-of-range configuration outscore a valid one nearby; the search must not take it."""
     valid = row[STATUS] == OK and row[INLIM] > 0.5 and row[HALLOW] >= height - HEIGHT_TOL
     return q + 1.0 if valid and q > 0.0 else q
+
+
+@njit(cache=True)
+def _evaluate(
+    height: float,
+    width: float,
+    tc: FloatArray,
+    hand: HandArrays,
+    decay: FloatArray,
+    row: FloatArray,
+    rot: FloatArray,
+    pos: FloatArray,
+    work: FloatArray,
+) -> float:
+    """Solve the configuration for ``tc`` into ``row`` and return its search score."""
+    q = solve_one(height, width, tc, hand, decay, row, rot, pos, work)
+    return _score(height, q, row)
 
 
 @njit(cache=True)
@@ -76,7 +94,7 @@ def search_one(
     """
     best = np.empty(3)
     best[:] = start
-    q_best = _score(height, solve_one(height, width, best, hand, decay, out, rot, pos, work), out)
+    q_best = _evaluate(height, width, best, hand, decay, out, rot, pos, work)
     evals = 1
     if probe:  # a lattice around the start: the Q landscape has many local maxima
         origin = best.copy()
@@ -87,8 +105,7 @@ def search_one(
                     trial[0] = origin[0] + i * PROBE_CELL
                     trial[1] = origin[1] + j * PROBE_CELL
                     trial[2] = origin[2] + k * PROBE_CELL
-                    q = solve_one(height, width, trial, hand, decay, scratch, rot, pos, work)
-                    q = _score(height, q, scratch)
+                    q = _evaluate(height, width, trial, hand, decay, scratch, rot, pos, work)
                     evals += 1
                     if q > q_best:
                         q_best = q
@@ -106,8 +123,7 @@ def search_one(
             for sign in (-1.0, 1.0):
                 trial[:] = best
                 trial[axis] += sign * step
-                q = solve_one(height, width, trial, hand, decay, scratch, rot, pos, work)
-                q = _score(height, q, scratch)
+                q = _evaluate(height, width, trial, hand, decay, scratch, rot, pos, work)
                 evals += 1
                 if q > q_cand:
                     q_cand = q
@@ -140,10 +156,7 @@ def search_many(
     final_step: FloatArray,
 ) -> None:
     """Batch of :func:`search_one`; objects without ``use_start`` begin from step (i)."""
-    n_links = hand.link_parent.shape[0]
-    rot = np.zeros((n_links, 3, 3))
-    pos = np.zeros((n_links, 3))
-    work = np.zeros((2, 3, 3))
+    rot, pos, work = pose_scratch(hand)
     scratch = np.empty(ROW)
     start = np.empty(3)
     for s in range(heights.shape[0]):

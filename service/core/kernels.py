@@ -73,12 +73,17 @@ def link_poses(
 
 
 @njit(cache=True)
+def pose_scratch(hand: HandArrays) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Scratch arrays for :func:`link_poses`, allocated once per batch: rot, pos, work."""
+    n_links = hand.link_parent.shape[0]
+    return np.zeros((n_links, 3, 3)), np.zeros((n_links, 3)), np.zeros((2, 3, 3))
+
+
+@njit(cache=True)
 def link_poses_many(q: FloatArray, hand: HandArrays, out: FloatArray) -> None:
     """Batch of :func:`link_poses`: ``q`` (n, 16) → ``out`` (n, L, 4, 4) palm-frame poses."""
     n_links = hand.link_parent.shape[0]
-    rot = np.zeros((n_links, 3, 3))
-    pos = np.zeros((n_links, 3))
-    work = np.zeros((2, 3, 3))
+    rot, pos, work = pose_scratch(hand)
     for s in range(q.shape[0]):
         link_poses(q[s], hand, rot, pos, work)
         for k in range(n_links):

@@ -14,6 +14,7 @@ import numpy as np
 from numba import njit
 
 from service.core.ik import HALLOW, HEIGHT_TOL, INLIM, NO_REGION, OK, ROW, STATUS
+from service.core.kernels import pose_scratch
 from service.core.steps import solve_one
 from service.core.structure import FloatArray, HandArrays
 
@@ -143,10 +144,7 @@ def table_solve_many(
 ) -> None:
     """For each object: its region, P_T-C from the surfaces, the configuration into ``out``
     (n, ROW), the region index (-1: none, status NO_REGION) and validity."""
-    n_links = hand.link_parent.shape[0]
-    rot = np.zeros((n_links, 3, 3))
-    pos = np.zeros((n_links, 3))
-    work = np.zeros((2, 3, 3))
+    rot, pos, work = pose_scratch(hand)
     tc = np.empty(3)
     for s in range(heights.shape[0]):
         h = heights[s]

@@ -102,10 +102,6 @@ class Configurations:
             & (self.allowed_height >= self.heights - ik.HEIGHT_TOL)
         )
 
-    def take(self, index: np.ndarray | slice | int) -> Configurations:
-        idx = np.atleast_1d(np.arange(self.n)[index])
-        return Configurations(self.heights[idx], self.widths[idx], self.rows[idx])
-
 
 def as_hand_arrays(hand: HandModel | HandArrays | str) -> HandArrays:
     if isinstance(hand, HandArrays):

@@ -40,6 +40,7 @@ from service.core.kernels import (
     height_quality,
     joint_quality,
     link_poses,
+    pose_scratch,
     tip_quality,
 )
 from service.core.structure import FloatArray, HandArrays
@@ -223,10 +224,7 @@ def solve_many(
     out: FloatArray,
 ) -> None:
     """Batch of :func:`solve_one`: (n,), (n,), (n, 3) → ``out`` (n, ROW)."""
-    n_links = hand.link_parent.shape[0]
-    rot = np.zeros((n_links, 3, 3))
-    pos = np.zeros((n_links, 3))
-    work = np.zeros((2, 3, 3))
+    rot, pos, work = pose_scratch(hand)
     for s in range(heights.shape[0]):
         solve_one(heights[s], widths[s], tcs[s], hand, decay, out[s], rot, pos, work)
 

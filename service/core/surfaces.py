@@ -6,8 +6,6 @@ import numpy as np
 
 from service.core.structure import FloatArray
 
-TERMS = ("h^2", "w^2", "h*w", "h", "w", "1")  # the paper's α6 … α1
-
 
 def design_matrix(heights: object, widths: object) -> FloatArray:
     """(n, 6) rows [h², w², h·w, h, w, 1] (the transpose of the paper's A)."""
