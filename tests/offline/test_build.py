@@ -41,6 +41,16 @@ def _table(url: str, version: int) -> GraspTable:
         )
 
 
+def _feasible_sizes(table: GraspTable, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` random sizes off the grid inside the table's feasible domain."""
+    rng = np.random.default_rng(seed)
+    h = rng.uniform(GRID.height_min, GRID.height_max, 40 * n)
+    w = rng.uniform(GRID.width_min, GRID.width_max, 40 * n)
+    keep = table.feasible(h, w)
+    assert keep.sum() >= n
+    return h[keep][:n], w[keep][:n]
+
+
 def _columns(url: str, version: int) -> dict:
     factory = db.make_session_factory(db.make_engine(url))
     with factory.begin() as s:
@@ -193,11 +203,7 @@ def test_off_grid_table_answers_are_refined_when_needed(built) -> None:
 
     url, version, summary = built
     table = _table(url, version)
-    rng = np.random.default_rng(5)
-    h = rng.uniform(0.004, 0.1, 4000)
-    w = rng.uniform(0.016, 0.118, 4000)
-    keep = table.feasible(h, w)
-    h, w = h[keep][:150], w[keep][:150]
+    h, w = _feasible_sizes(table, 150, seed=5)
     configs, refined = table_configurations(table, h, w)
     raw = solve_configurations("allegro_right", h, w, table.reference_points(h, w))
     np.testing.assert_array_equal(refined, ~raw.valid)
@@ -217,11 +223,7 @@ def test_optimal_with_table_is_never_worse_than_the_cold_search(built) -> None:
 
     url, version, _ = built
     table = _table(url, version)
-    rng = np.random.default_rng(6)
-    h = rng.uniform(0.004, 0.1, 2000)
-    w = rng.uniform(0.016, 0.118, 2000)
-    keep = table.feasible(h, w)
-    h, w = h[keep][:30], w[keep][:30]
+    h, w = _feasible_sizes(table, 30, seed=6)
     q = QualityParams()
     best = optimal_with_table(table, "allegro_right", h, w, q)
     cold = optimal_configurations("allegro_right", h, w, q).configurations
