@@ -56,9 +56,11 @@ COPY alembic.ini ./
 COPY migrations ./migrations
 
 # PATH is spelt out, since the local stand-in base sets no PATH of its own.
-# The compiled kernels are cached at image build time in /opt/numba-cache, owned by the user
-# (numba needs its cache folder writable even to read it, and recompiles into it on another
-# CPU), so a new container answers without 15 s of compiling; matplotlib caches into /tmp.
+# The compiled kernels are cached at image build time in /opt/numba-cache (a tiny build runs
+# every kernel the server and the builder use), owned by the user (numba needs its cache folder
+# writable even to read it, and compiles into it on another CPU, before /readyz says ready), so
+# a new container loads them in a second instead of compiling for ~30 s; matplotlib caches
+# into /tmp.
 ENV PATH=/opt/venv/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin \
     VIRTUAL_ENV=/opt/venv \
     PYTHONUNBUFFERED=1 \
@@ -75,7 +77,10 @@ COPY --from=deps /opt/venv /opt/venv
 COPY --from=wheel /wheels /tmp/wheels
 RUN /opt/venv/bin/pip install --no-cache-dir --no-deps --no-index /tmp/wheels/*.whl \
     && rm -rf /tmp/wheels \
-    && /opt/venv/bin/python -c "from service.core.search import optimal_configurations as o; o('allegro_right', [0.03], [0.05])" \
+    && /opt/venv/bin/python -m offline build --database-url sqlite:////tmp/warm.db \
+        --resolution 0.01 --height-max 0.03 --width-min 0.04 --width-max 0.06 --workers 1 \
+        --off-grid-samples 5 > /dev/null \
+    && rm -f /tmp/warm.db* \
     && chown -R 10001:10001 /opt/numba-cache
 
 USER 10001:10001

@@ -11,16 +11,15 @@ from __future__ import annotations
 
 import logging
 import os
-import signal
 import time
 from dataclasses import dataclass, field
-from types import FrameType
 from typing import Any
 
 import numpy as np
 from sqlalchemy.orm import Session, sessionmaker
 
 from offline.grid import GridSpec
+from offline.heartbeat import BuildCancelled, Heartbeat
 from offline.partition import PartitionResult, partition
 from offline.sweep import SweepResult, sweep
 from offline.validate import grid_stats, off_grid_stats
@@ -29,15 +28,13 @@ from service.core.hand_model import load_hand
 from service.core.quality import QualityParams
 from service.core.search import SearchParams
 from service.core.tables import GraspTable, RegionFit
+from service.core.warmup import warm_kernels
 from service.store import db, repository
 from service.store.models import JobState, TableSetStatus
 
 log = logging.getLogger("offline.build")
-HEARTBEAT_SECONDS = 1.0  # the server declares a job dead after GRASP_JOB_STALE_SECONDS
-
-
-class BuildCancelled(Exception):
-    """The build was asked to stop (SIGTERM, or its job was cancelled)."""
+SWEEP_SHARE = 0.8  # of the job's progress: the sweep dominates a build's time
+__all__ = ["BuildCancelled", "BuildParams", "BuildRejected", "run_build"]
 
 
 class BuildRejected(Exception):
@@ -87,10 +84,6 @@ class BuildParams:
             "workers": self.workers,
             "off_grid_samples": self.off_grid_samples,
         }
-
-
-def _on_sigterm(signum: int, frame: FrameType | None) -> None:
-    raise BuildCancelled("stopped by SIGTERM")
 
 
 def sample_columns(sw: SweepResult, part: PartitionResult) -> dict[str, Any]:
@@ -171,93 +164,97 @@ def domain_of(sw: SweepResult) -> dict[str, Any]:
     }
 
 
-class JobReporter:
-    """Throttled heartbeats; raises BuildCancelled when the job was cancelled elsewhere."""
-
-    def __init__(self, factory: sessionmaker[Session], job_id: str) -> None:
-        self.factory = factory
-        self.job_id = job_id
-        self.last = 0.0
-
-    def __call__(self, progress: float, message: str, force: bool = False) -> None:
-        now = time.monotonic()
-        if not force and now - self.last < HEARTBEAT_SECONDS:
-            return
-        self.last = now
-        with self.factory.begin() as session:
-            state = repository.heartbeat(
-                session, self.job_id, min(max(progress, 0.0), 1.0), message
-            )
-        if state != JobState.RUNNING:
-            raise BuildCancelled(f"job is {state}")
-
-
 def run_build(
-    params: BuildParams, database_url: str, job_id: str | None = None
+    params: BuildParams, database_url: str, job_id: str | None = None, activate: bool = True
 ) -> tuple[int, dict[str, Any]]:
-    """Build, validate and publish one table set; returns (version, summary)."""
+    """Build, validate and publish one table set (and serve it, with ``activate``); returns
+    (version, summary). ``job_id`` is a queued job to run as (default: a new job).
+
+    ``BuildCancelled`` when the job was ended before or during the build (its state is then
+    left as whoever ended it set it), ``BuildRejected`` when the set fails the publish gate.
+    """
     db.upgrade_to_head(database_url)
     factory = db.make_session_factory(db.make_engine(database_url))
     model = load_hand(params.hand)
     with factory.begin() as session:
         if job_id is None:
             job_id = repository.create_job(session, params.hand, params.as_dict()).id
-        repository.update_job(session, job_id, state=JobState.RUNNING, pid=os.getpid())
-        repository.upsert_hand(session, model.name, model.to_json())
-        version = repository.create_table_set(
-            session,
-            params.hand,
-            params.as_dict(),
-            params.grid.heights,
-            params.grid.widths,
-            job_id=job_id,
-        )
-        repository.update_job(session, job_id, table_set_version=version)
-    report = JobReporter(factory, job_id)
-    previous = signal.signal(signal.SIGTERM, _on_sigterm)
-    try:
-        summary = _build_and_publish(params, factory, version, report, job_id)
-        return version, summary
-    except BaseException as exc:
-        cancelled = isinstance(exc, BuildCancelled | KeyboardInterrupt)
+        state = repository.start_job(session, job_id, os.getpid())
+    if state != JobState.RUNNING:
+        raise BuildCancelled(f"job {job_id} is {state}; the build does not start")
+    with Heartbeat(factory, job_id) as beat:
         with factory.begin() as session:
-            if repository.get_table_set(session, version).status == TableSetStatus.READY:
-                raise  # published (and the job ended) in one transaction before the signal
-            repository.fail_table_set(session, version, f"{type(exc).__name__}: {exc}")
-            repository.update_job(
+            if repository.upsert_hand(session, model.name, model.to_json()):
+                log.info("hand model registered", extra={"hand": model.name})
+            version = repository.create_table_set(
                 session,
-                job_id,
-                state=JobState.CANCELLED if cancelled else JobState.FAILED,
-                error=f"{type(exc).__name__}: {exc}",
+                params.hand,
+                params.as_dict(),
+                params.grid.heights,
+                params.grid.widths,
+                job_id=job_id,
+                hand_model=model.to_json(),
             )
-        raise
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+            repository.update_job(session, job_id, table_set_version=version)
+        try:
+            summary = _build_and_publish(params, factory, version, beat, job_id, activate)
+        except BaseException as exc:
+            instead = _abandon(factory, job_id, version, exc)
+            if instead is exc:
+                raise
+            raise instead from exc
+    return version, summary
+
+
+def _abandon(
+    factory: sessionmaker[Session], job_id: str, version: int, exc: BaseException
+) -> BaseException:
+    """End the job and its set after ``exc``, unless the job had ended already; what to raise
+    (``BuildCancelled`` when the job was ended elsewhere: its state and reason stay)."""
+    cancelled = isinstance(exc, BuildCancelled | KeyboardInterrupt)
+    reason = f"{type(exc).__name__}: {exc}"
+    with factory.begin() as session:
+        if repository.get_table_set(session, version).status == TableSetStatus.READY:
+            return exc  # published (and the job ended) in one transaction before the stop
+        state = JobState.CANCELLED if cancelled else JobState.FAILED
+        ended_here = repository.end_job(session, job_id, state, error=reason)
+        job = repository.get_job(session, job_id)
+        status = (
+            TableSetStatus.CANCELLED if job.state == JobState.CANCELLED else TableSetStatus.FAILED
+        )
+        why = reason if ended_here else f"build {job.state}: {job.error}"
+        repository.fail_table_set(session, version, why, status=status)
+    if ended_here:
+        return exc
+    return BuildCancelled(f"job {job_id} was {job.state} elsewhere: {job.error}")
 
 
 def _build_and_publish(
     params: BuildParams,
     factory: sessionmaker[Session],
     version: int,
-    report: JobReporter,
+    beat: Heartbeat,
     job_id: str,
+    activate: bool,
 ) -> dict[str, Any]:
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    report(0.0, "sweeping the grid", force=True)
+    beat(0.0, "loading the compiled kernels (compiling them takes about a minute the first time)")
+    timings["kernels_s"] = warm_kernels(params.hand)
+    beat(0.0, "sweeping the grid")
     sw = sweep(
         params.grid,
         params.hand,
         params.quality,
         params.search,
         workers=params.workers,
-        progress=lambda done, total: report(0.8 * done / total, f"swept {done}/{total} widths"),
+        progress=lambda fraction, phase: beat(SWEEP_SHARE * fraction, phase),
         height_margin=params.height_margin,
         limit_margin=params.limit_margin,
     )
-    timings["sweep_s"] = time.perf_counter() - t0
+    timings["sweep_s"] = time.perf_counter() - t0 - timings["kernels_s"]
     t1 = time.perf_counter()
-    report(0.8, "partitioning and fitting", force=True)
+    beat(SWEEP_SHARE, "partitioning and fitting")
     part = partition(sw, params.hand, params.quality, params.threshold, params.max_regions)
     timings["partition_s"] = time.perf_counter() - t1
     t2 = time.perf_counter()
@@ -267,48 +264,52 @@ def _build_and_publish(
     stats = grid_stats(sw, part)
     stats["n_regions"] = len(regions)
     stats["evaluations"] = int(sw.evaluations.sum())
-    fits = [
-        RegionFit(
-            index=r["index"],
-            bounds=r["bounds"],
-            coef_x=list(r["coef_x"]),
-            coef_y=list(r["coef_y"]),
-            coef_z=list(r["coef_z"]),
-            max_error=r["max_error"],
-            n_samples=r["n_samples"],
-        )
-        for r in regions
-    ]
     table = GraspTable(
         version=version,
         hand=params.hand,
         grid=params.grid.as_dict(),
-        regions=fits,
+        regions=[region_fit(r) for r in regions],
         domain=domain,
         quality=params.quality.as_dict(),
     )
-    report(0.85, "validating off the grid", force=True)
+    beat(0.85, "validating off the grid")
     stats["q_ratio_off_grid"] = off_grid_stats(table, params.quality, params.off_grid_samples)
     timings["validate_s"] = time.perf_counter() - t2
     t3 = time.perf_counter()
-    report(0.9, "writing the table set", force=True)
+    beat(0.9, "writing the table set")
     with factory.begin() as session:
         repository.insert_samples(session, version, sample_columns(sw, part))
         repository.insert_regions(session, version, regions)
     timings["write_s"] = time.perf_counter() - t3
     timings["total_s"] = time.perf_counter() - t0
-    report(0.99, "publishing", force=True)
+    beat(0.99, "publishing")
     description = {
         "method": "parts 2/3 by the part-3 ceiling, then k-d bisection",
         "threshold": params.threshold,
         "ceiling": "domain.part3_ceiling",
     }
     check_publishable(stats, params.threshold)
-    with factory.begin() as session:  # ready, pointer flip and job end: one transaction
+    done = f"published table set {version}" + ("" if activate else " (not activated)")
+    # Ready, pointer flip and job end in one transaction. The job ends first, and only if it
+    # is still running: a cancel or the watchdog that came first wins and nothing is published.
+    with factory.begin() as session:
+        if not repository.end_job(session, job_id, JobState.SUCCEEDED, message=done):
+            raise BuildCancelled(f"job {job_id} ended before table set {version} was published")
         repository.finish_table_set(session, version, stats, timings, domain, description)
-        repository.activate(session, params.hand, version)
-        repository.update_job(
-            session, job_id, state=JobState.SUCCEEDED, progress=1.0, message="published"
-        )
-    log.info("published table set %s: %s", version, stats)
-    return {"version": version, "stats": stats, "timings": timings}
+        if activate:
+            repository.activate(session, params.hand, version)
+    log.info(done, extra={"version": version, "activated": activate, "stats": stats})
+    return {"version": version, "stats": stats, "timings": timings, "activated": activate}
+
+
+def region_fit(row: dict[str, Any]) -> RegionFit:
+    """The core's view of one stored region row."""
+    return RegionFit(
+        index=row["index"],
+        bounds=row["bounds"],
+        coef_x=list(row["coef_x"]),
+        coef_y=list(row["coef_y"]),
+        coef_z=list(row["coef_z"]),
+        max_error=row["max_error"],
+        n_samples=row["n_samples"],
+    )

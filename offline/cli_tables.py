@@ -8,7 +8,7 @@ import logging
 import sys
 
 from offline.grid import GridSpec
-from service.core.hand_model import available_hands
+from service.core.hand_model import available_hands, load_hand
 from service.core.quality import QualityParams
 from service.store import db, repository
 from service.store.errors import StoreError
@@ -42,7 +42,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
         off_grid_samples=args.off_grid_samples,
     )
     try:
-        _version, summary = run_build(params, _url(args), args.job_id)
+        _version, summary = run_build(params, _url(args), args.job_id, activate=args.activate)
     except BuildCancelled as exc:
         print(f"build cancelled: {exc}", file=sys.stderr)
         return 4
@@ -78,7 +78,8 @@ def _cmd_activate(args: argparse.Namespace) -> int:
     try:
         with factory.begin() as session:
             hand = repository.get_table_set(session, args.version).hand
-            previous = repository.activate(session, hand, args.version)
+            model = load_hand(hand).to_json() if hand in available_hands() else None
+            previous = repository.activate(session, hand, args.version, hand_model=model)
     except StoreError as exc:
         print(f"cannot activate: {exc}", file=sys.stderr)
         return 2
@@ -87,11 +88,11 @@ def _cmd_activate(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from offline.report import write_report
+    from offline.report import NothingToReport, write_report
 
     try:
         files = write_report(_url(args), args.version, args.out)
-    except StoreError as exc:
+    except (StoreError, NothingToReport) as exc:
         print(f"cannot report: {exc}", file=sys.stderr)
         return 2
     for path in files:
@@ -118,6 +119,12 @@ def add_table_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore
     build.add_argument("--height-decay", type=float, default=QualityParams.height_decay)
     build.add_argument("--off-grid-samples", type=int, default=200)
     build.add_argument("--job-id", help="an existing queued job row to report into")
+    build.add_argument(
+        "--no-activate",
+        dest="activate",
+        action="store_false",
+        help="publish the set ready but keep serving the active one (activate it later)",
+    )
     build.set_defaults(func=_cmd_build)
     tables = sub.add_parser("tables", parents=[common], help="list table sets")
     tables.add_argument("--hand", default=None)

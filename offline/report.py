@@ -12,6 +12,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from service.store import db, repository
+from service.store.models import TableSetStatus
+
+
+class NothingToReport(Exception):
+    """The table set never became ready: it has no complete samples to draw."""
 
 
 def _image(ax, grid: np.ndarray, heights, widths, title: str, label: str) -> None:  # type: ignore[no-untyped-def]
@@ -28,6 +33,11 @@ def write_report(url: str, version: int, out: str) -> list[Path]:
     factory = db.make_session_factory(db.make_engine(url))
     with factory.begin() as session:
         ts = repository.get_table_set(session, version)
+        if ts.status != TableSetStatus.READY:
+            why = f": {ts.error}" if ts.error else ""
+            raise NothingToReport(
+                f"table set {version} is {ts.status}{why}; only a ready set has a report"
+            )
         cols = repository.load_sample_columns(session, version)
         regions = repository.load_regions(session, version)
         heights = np.asarray(ts.grid_heights)

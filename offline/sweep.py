@@ -25,6 +25,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from offline.grid import GridSpec
+from offline.workers import build_pool, stop
 from service.core import ik
 from service.core.quality import QualityParams
 from service.core.search import SearchParams, optimal_configurations
@@ -32,6 +33,7 @@ from service.core.solver import solve_configurations
 from service.core.structure import arrays_for, with_limit_margin
 
 WARM_FIRST_STEP = 0.001  # m: a warm start is within ~1 mm of the next optimum
+GAP_FILL_AT = 0.95  # share of the sweep's progress reached when the column tasks are done
 
 
 @dataclass(frozen=True)
@@ -146,12 +148,13 @@ def sweep(
     search: SearchParams | None = None,
     executor: Executor | None = None,
     workers: int | None = None,
-    progress: Callable[[int, int], None] | None = None,
+    progress: Callable[[float, str], None] | None = None,
     stop_after: int = 3,
     height_margin: float = 0.0,
     limit_margin: float = 0.0,
 ) -> SweepResult:
-    """Solve every grid sample; ``progress(done, total)`` is called per finished column."""
+    """Solve every grid sample; ``progress(fraction, phase)`` is called per finished column
+    and before gap filling. On an exception (a cancel) columns not started are dropped."""
     quality = quality or QualityParams()
     search = search or SearchParams()
     heights = grid.heights + height_margin
@@ -159,8 +162,13 @@ def sweep(
     rows = np.empty((heights.size, widths.size, ik.ROW))
     evals = np.zeros((heights.size, widths.size), dtype=np.int64)
     valid = np.zeros((heights.size, widths.size), dtype=bool)
-    own = executor is None
-    pool = executor or ProcessPoolExecutor(max_workers=workers)
+    own: ProcessPoolExecutor | None = None
+    pool: Executor
+    if executor is None:
+        pool = own = build_pool(workers)
+    else:
+        pool = executor
+    report = progress or (lambda fraction, phase: None)
     try:
         starts = bottom_row_starts(hand, widths, float(heights[0]), quality, search, limit_margin)
         futures = [
@@ -183,12 +191,15 @@ def sweep(
             rows[:, col.j] = col.rows
             evals[:, col.j] = col.evaluations
             valid[:, col.j] = col.valid
-            if progress is not None:
-                progress(done, len(futures))
+            report(GAP_FILL_AT * done / len(futures), f"swept {done}/{len(futures)} widths")
+        report(GAP_FILL_AT, "filling gaps in the feasible domain")
         fill_gaps(hand, heights, widths, rows, evals, valid, quality, search, limit_margin)
-    finally:
-        if own:
-            pool.shutdown(cancel_futures=True)
+    except BaseException:
+        if own is not None:
+            stop(own)
+        raise
+    if own is not None:
+        own.shutdown()
     return SweepResult(grid, rows, evals, valid, height_margin)
 
 

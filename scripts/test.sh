@@ -2,11 +2,7 @@
 # Set up .venv from the project's own files and run lint, type checks and the whole test suite.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-if [ ! -x .venv/bin/python ]; then
-  python3 -m venv .venv
-fi
-.venv/bin/python -m pip install --quiet --upgrade pip
-.venv/bin/python -m pip install --quiet -e '.[dev]'
+scripts/ensure-venv.sh dev
 # GRASP_TEST_POSTGRES=1 (CI sets it) also tests the store on a local PostgreSQL server.
 if [ "${GRASP_TEST_POSTGRES:-0}" = "1" ] && [ -z "${GRASP_TEST_POSTGRES_URL:-}" ]; then
   GRASP_TEST_POSTGRES_URL=$(scripts/postgres-test-server.sh)

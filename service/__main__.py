@@ -2,7 +2,8 @@
 
 On an empty store the first start migrates, starts the default build (``GRASP_BUILD_ON_START``)
 and answers 503 until its table set is active. With ``GRASP_WORKERS`` > 1 the store is
-migrated and the first build started once here, before the workers start.
+migrated once here, before the workers start (they would race on it); each worker then asks
+for the default build, and job creation's lock lets exactly one of them start it.
 """
 
 from __future__ import annotations
@@ -30,12 +31,9 @@ def main() -> None:
 
         uvicorn.run(create_app(settings), **common)  # type: ignore[arg-type]
         return
-    from service.api.metrics import Metrics
-    from service.api.state import AppState
+    from service.store import db
 
-    # Once, before the workers: migrate and start the first build, so that workers starting
-    # together neither race on the migration nor start a build each.
-    AppState.start(settings, Metrics()).stop()
+    db.upgrade_to_head(settings.database_url)
     logging.getLogger("service").info("starting workers", extra={"workers": settings.workers})
     uvicorn.run(
         "service.api.app:app_from_environment",

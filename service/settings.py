@@ -44,6 +44,12 @@ class Settings(BaseSettings):
     cancel_grace_seconds: float = Field(default=10.0, gt=0)
     # A queued or running job without a heartbeat for this long is failed (its process died).
     job_stale_seconds: float = Field(default=60.0, gt=0)
+    # While the default hand has no table set and its build failed, it is started again after
+    # BUILD_RETRY_SECONDS, doubling per consecutive failure up to BUILD_RETRY_MAX_SECONDS, at
+    # most BUILD_RETRY_LIMIT times (0: never); about 20 minutes of retries by default.
+    build_retry_seconds: float = Field(default=10.0, gt=0)
+    build_retry_max_seconds: float = Field(default=300.0, gt=0)
+    build_retry_limit: int = Field(default=8, ge=0)
 
     # POST /grasp by the table answered before FastAPI's routing (service.api.fastlane).
     fast_lane: bool = True

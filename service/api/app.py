@@ -28,7 +28,8 @@ Grasp configurations for multi-fingered hands by wrist-position parameterization
 Every error answers `{"error": code, "message": sentence, "field": name | null}` (schema
 `ErrorBody`): `invalid_json` 400; `invalid_body`, `missing`, `invalid_value`, `out_of_range`,
 `unknown_hand`, `ungraspable` 422; `unauthorized` 401; `admin_disabled` 403; `not_found` 404;
-`build_running`, `conflict` 409; `too_many_items` 413; `no_table` 503; `internal_error` 500.
+`build_running`, `conflict` 409; `too_many_items` 413; `no_table`, `warming_up` 503;
+`internal_error` 500.
 """
 
 

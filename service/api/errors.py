@@ -21,6 +21,7 @@ build_running         409     a second build while one is queued or running
 conflict              409     activating a set that is not ready, cancelling a finished job
 too_many_items        413     a batch above ``GRASP_BATCH_LIMIT`` items
 no_table              503     no active table set for the hand (a build is running or needed)
+warming_up            503     the kernels are still being compiled or loaded (``Retry-After``)
 internal_error        500     a bug: logged with its traceback, which never leaves the server
 ====================  ======  ====================================================
 
@@ -116,7 +117,7 @@ _REASONS = {
     413: "Too many items",
     422: "Invalid input, or an ungraspable object",
     500: "Internal error",
-    503: "No active table set",
+    503: "Not ready: no active table set, or the kernels are still loading",
 }
 
 

@@ -3,11 +3,16 @@
 The server creates the job row (``queued``) and spawns the builder, ``python -m offline build
 --job-id ...`` by default (``GRASP_BUILD_COMMAND``), in a session of its own, so a crashed or
 killed build never takes the server down and a server restart does not kill a build. The
-builder reports through its job row; the server only reads it, except when the process is
-gone while its job still says queued or running: then the job (and the table set it was
-writing) is failed. That is found two ways, each poll: our own child has exited (its exit
-code says how), or any job's heartbeat is older than ``GRASP_JOB_STALE_SECONDS`` (a builder
-started by another server or from the CLI).
+store's URL (it may hold a password) reaches the builder in its environment
+(``GRASP_DATABASE_URL``), never on its command line, which any local user can read.
+
+The builder reports through its job row; the server only reads it, except to end a job: a
+cancel (through the API, or a stopping server) ends it ``cancelled`` at once and then signals
+the builder; a builder that is gone while its job still says queued or running ends it
+``failed``. That is found two ways, each poll: our own child has exited (its exit code says
+how), or any job's heartbeat is older than ``GRASP_JOB_STALE_SECONDS`` (a builder started by
+another server or from the CLI). A job ends once (``repository.end_job``): whoever ends it
+first decides its state, and the table set it was writing ends with it.
 """
 
 from __future__ import annotations
@@ -27,8 +32,9 @@ from sqlalchemy.orm import Session, sessionmaker
 from service.api.metrics import Metrics
 from service.settings import Settings
 from service.store import repository
+from service.store.db import DATABASE_URL_ENV
 from service.store.errors import TableSetImmutable
-from service.store.models import ACTIVE_JOB_STATES, BuildJob, JobState, TableSetStatus
+from service.store.models import BuildJob, JobState, TableSetStatus
 
 SHUTDOWN_GRACE = 5.0  # s: how long a stopping server waits for its builds to cancel
 log = logging.getLogger("service.jobs")
@@ -61,10 +67,8 @@ class BuildRunner:
         self._factory = factory
         self._metrics = metrics
         self._procs: dict[str, subprocess.Popen[bytes]] = {}
-        self._cancelling: set[str] = set()
         self._lock = threading.Lock()  # one start at a time
         self._reap_lock = threading.Lock()  # the poller and cancel threads both reap
-        self.note: str | None = None  # the running build, in words, for 503 answers
 
     # --- starting ------------------------------------------------------------------------
 
@@ -77,66 +81,72 @@ class BuildRunner:
 
     def command(self, job_id: str, hand: str, params: dict[str, Any]) -> list[str]:
         cmd = [*self._settings.build_command, "--hand", hand, "--job-id", job_id]
-        cmd += ["--database-url", self._settings.database_url]
         for key, option in _OPTIONS.items():
             if key in params:
                 cmd += [option, str(params[key])]
+        if not params.get("activate", True):
+            cmd.append("--no-activate")
         return cmd
 
-    def start(self, hand: str, overrides: dict[str, Any] | None = None) -> BuildJob:
-        """Create a queued job and spawn its builder; ``JobAlreadyRunning`` while one runs."""
+    def environment(self) -> dict[str, str]:
+        return {**os.environ, DATABASE_URL_ENV: self._settings.database_url}
+
+    def start(
+        self, hand: str, overrides: dict[str, Any] | None = None, *, activate: bool = True
+    ) -> BuildJob:
+        """Create a queued job and spawn its builder; ``JobAlreadyRunning`` while one runs.
+        With ``activate`` false the builder publishes the set without serving it."""
         params = self.build_params(hand, overrides or {})
+        params["activate"] = activate
         with self._lock:
             self.reap()  # a dead build must not block the next one
             with self._factory.begin() as session:
                 job = repository.create_job(session, hand, params)
             cmd = self.command(job.id, hand, params)
             try:
-                proc = subprocess.Popen(cmd, start_new_session=True, stdin=subprocess.DEVNULL)
+                proc = subprocess.Popen(
+                    cmd, start_new_session=True, stdin=subprocess.DEVNULL, env=self.environment()
+                )
             except OSError as exc:
                 log.error("cannot start the builder", extra={"job": job.id, "error": str(exc)})
-                with self._factory.begin() as session:
-                    job = repository.update_job(
-                        session, job.id, state=JobState.FAILED,
-                        error=f"cannot start the builder {cmd[0]!r}: {exc}",
-                    )  # fmt: skip
-                self._metrics.build_jobs.labels(JobState.FAILED.value).inc()
+                job = self._finish(
+                    job.id, JobState.FAILED, f"cannot start the builder {cmd[0]!r}: {exc}"
+                )
+                self._metrics.build_jobs.labels(job.state).inc()
                 return job
             self._procs[job.id] = proc
             with self._factory.begin() as session:
                 job = repository.update_job(session, job.id, pid=proc.pid)
         log.info("build started", extra={"job": job.id, "hand": hand, "pid": proc.pid, **params})
-        self.note = f"job {job.id} queued"
         return job
 
     # --- cancelling ----------------------------------------------------------------------
 
-    def cancel(self, job_id: str) -> BuildJob:
-        """Ask a queued or running build to stop; ``ValueError`` if it has already ended."""
+    def cancel(self, job_id: str, reason: str = "cancelled through the API") -> BuildJob:
+        """End a queued or running build ``cancelled`` now, then stop its process: SIGTERM to
+        our own builder (SIGKILL after ``GRASP_CANCEL_GRACE_SECONDS``); another server's or the
+        CLI's builder stops at its next heartbeat. ``ValueError`` if it has already ended."""
         with self._factory.begin() as session:
+            ended = repository.end_job(session, job_id, JobState.CANCELLED, error=reason)
             job = repository.get_job(session, job_id)
-        if job.state not in ACTIVE_JOB_STATES:
-            raise ValueError(f"build job {job_id!r} has already {job.state}")
+            if not ended:
+                raise ValueError(f"build job {job_id!r} has already {job.state}")
+            _end_sets(session, job)
+        log.info("build cancelled", extra={"job": job_id, "reason": reason})
         proc = self._procs.get(job_id)
-        if proc is None:
-            # Not our child (another server, the CLI): cancel in the store; the builder
-            # stops at its next heartbeat, which returns the job's state.
-            return self._finish(job_id, JobState.CANCELLED, "cancelled through the API")
-        self._cancelling.add(job_id)
-        self._signal(proc, signal.SIGTERM)
-        threading.Thread(
-            target=self._await_cancel, args=(job_id, proc), name=f"cancel-{job_id}", daemon=True
-        ).start()
-        log.info("build cancel requested", extra={"job": job_id, "pid": proc.pid})
-        with self._factory.begin() as session:
-            return repository.get_job(session, job_id)
+        if proc is not None:
+            self._signal(proc, signal.SIGTERM)
+            threading.Thread(
+                target=self._await_exit, args=(job_id, proc), name=f"cancel-{job_id}", daemon=True
+            ).start()
+        return job
 
     @staticmethod
     def _signal(proc: subprocess.Popen[bytes], sig: signal.Signals) -> None:
         with contextlib.suppress(ProcessLookupError, PermissionError):
             os.killpg(proc.pid, sig)  # the builder and any worker processes it started
 
-    def _await_cancel(self, job_id: str, proc: subprocess.Popen[bytes]) -> None:
+    def _await_exit(self, job_id: str, proc: subprocess.Popen[bytes]) -> None:
         try:
             proc.wait(timeout=self._settings.cancel_grace_seconds)
         except subprocess.TimeoutExpired:
@@ -147,24 +157,18 @@ class BuildRunner:
 
     # --- reaping -------------------------------------------------------------------------
 
-    def _finish(self, job_id: str, state: JobState, error: str | None) -> BuildJob:
-        """End a job whose process is gone, if it has not ended itself; either way fail the
+    def _finish(self, job_id: str, state: JobState, error: str) -> BuildJob:
+        """End a job whose process is gone, if it has not ended already; either way end the
         table set it left ``building`` (nobody will ever finish it)."""
         with self._factory.begin() as session:
-            job = repository.get_job(session, job_id)
-            if job.state in ACTIVE_JOB_STATES:
-                job = repository.update_job(session, job_id, state=state, error=error)
+            if repository.end_job(session, job_id, state, error=error):
                 log.warning("build ended by the server", extra={"job": job_id, "state": state})
-            for table_set in repository.list_table_sets(session, job.hand):
-                if table_set.job_id == job_id and table_set.status == TableSetStatus.BUILDING:
-                    with contextlib.suppress(TableSetImmutable):
-                        repository.fail_table_set(
-                            session, table_set.version, f"build {job.state}: its process ended"
-                        )
+            job = repository.get_job(session, job_id)
+            _end_sets(session, job)
         return job
 
     def reap(self) -> None:
-        """End jobs whose process is gone; count our finished jobs; refresh ``note``."""
+        """End jobs whose process is gone; count our finished jobs by their end state."""
         with self._reap_lock:
             self._reap()
 
@@ -174,43 +178,44 @@ class BuildRunner:
             if code is None:
                 continue
             self._procs.pop(job_id, None)
-            if job_id in self._cancelling:
-                self._cancelling.discard(job_id)
-                job = self._finish(job_id, JobState.CANCELLED, "cancelled through the API")
-            else:
-                job = self._finish(job_id, JobState.FAILED, _exit_text(code))
+            job = self._finish(job_id, JobState.FAILED, _exit_text(code))
             self._metrics.build_jobs.labels(job.state).inc()
             log.info("build process ended", extra={"job": job_id, "code": code, "state": job.state})
         stale = timedelta(seconds=self._settings.job_stale_seconds)
         with self._factory.begin() as session:
             for job_id in repository.mark_stale_jobs_failed(session, stale):
                 log.warning("build declared dead: no heartbeat", extra={"job": job_id})
-            running = repository.running_job(session)
-            self.note = None if running is None else (
-                f"job {running.id} {running.state}, {running.progress:.0%} done"
-                + (f": {running.message}" if running.message else "")
-            )  # fmt: skip
 
     def children(self) -> list[subprocess.Popen[bytes]]:
         """Builder processes this server started that it has not reaped yet."""
         return list(self._procs.values())
 
     def stop(self) -> None:
-        """Cancel the builds this server started: SIGTERM (the builder marks its job
-        cancelled and fails its unfinished set), SIGKILL after ``SHUTDOWN_GRACE``, and the
-        job is ended here if the builder could not. A stopping server leaves no build running,
-        and a container's stop timeout (10 s by default) is not exceeded."""
+        """Cancel the builds this server started: each job ends ``cancelled`` at once, its
+        builder gets SIGTERM, and SIGKILL after ``SHUTDOWN_GRACE``. A stopping server leaves no
+        build running, and a container's stop timeout (10 s by default) is not exceeded."""
         procs = dict(self._procs)
-        for proc in procs.values():
-            self._signal(proc, signal.SIGTERM)
+        for job_id in procs:
+            with contextlib.suppress(ValueError):
+                self.cancel(job_id, "cancelled: the server stopped")
         deadline = time.monotonic() + SHUTDOWN_GRACE
-        for job_id, proc in procs.items():
+        for proc in procs.values():
             try:
                 proc.wait(timeout=max(deadline - time.monotonic(), 0.0))
             except subprocess.TimeoutExpired:
                 self._signal(proc, signal.SIGKILL)
                 proc.wait()
-            self._procs.pop(job_id, None)
-            job = self._finish(job_id, JobState.CANCELLED, "cancelled: the server stopped")
-            self._metrics.build_jobs.labels(job.state).inc()
-            log.info("build stopped with the server", extra={"job": job_id, "state": job.state})
+        self.reap()
+        for job_id in procs:
+            log.info("build stopped with the server", extra={"job": job_id})
+
+
+def _end_sets(session: Session, job: BuildJob) -> None:
+    """End the ``building`` table sets of an ended job as it ended: cancelled or failed."""
+    status = TableSetStatus.CANCELLED if job.state == JobState.CANCELLED else TableSetStatus.FAILED
+    for table_set in repository.list_table_sets(session, job.hand):
+        if table_set.job_id == job.id and table_set.status == TableSetStatus.BUILDING:
+            with contextlib.suppress(TableSetImmutable):
+                repository.fail_table_set(
+                    session, table_set.version, f"build {job.state}: {job.error}", status=status
+                )

@@ -58,6 +58,16 @@ class Metrics:
             ["state"],
             registry=self.registry,
         )
+        self.kernel_warmup_seconds = Gauge(
+            "grasp_kernel_warmup_seconds",
+            "Seconds spent compiling or loading the request path's kernels at start-up",
+            registry=self.registry,
+        )
+        self.kernel_loads_after_ready = Counter(
+            "grasp_kernel_loads_after_ready",
+            "Kernels compiled or loaded after the warm-up (0 unless the request path has a gap)",
+            registry=self.registry,
+        )
         self._children: dict[tuple[str, str, int], tuple[Any, Any]] = {}
 
     def observe(self, method: str, route: str, status: int, seconds: float) -> None:

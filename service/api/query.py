@@ -41,18 +41,6 @@ def resolve_hand(name: str | None, default: str) -> str:
     return hand
 
 
-def no_table(hand: str, build: str | None) -> ApiError:
-    why = (
-        f"a build is running ({build})"
-        if build
-        else (
-            "no build is running: start one with POST /admin/rebuild or "
-            f"`python -m offline build --hand {hand}`"
-        )
-    )
-    return ApiError(503, "no_table", f"no table set is active for hand {hand!r}: {why}")
-
-
 def _m(x: float) -> str:
     return f"{x:.6g} m"
 
@@ -164,10 +152,11 @@ def table_query(state: Any, request: Any) -> dict[str, Any]:
     just misses validity the core refines it by a short compiled climb (≤ 120 solves, < 1 ms);
     it holds the GIL, so a worker thread would block the event loop all the same.
     """
+    state.require_kernels()
     hand = resolve_hand(request.hand, state.settings.default_hand)
     served = state.served(hand)
     if served is None:
-        raise no_table(hand, state.runner.note)
+        raise state.no_table(hand)
     h, w = request.height, request.width
     found, row = table_row(served, h, w)
     return table_answer(served, h, w, found, row, pose_of(request))
@@ -253,7 +242,7 @@ def grasp_batch(
     *,
     default_hand: str,
     served_for: Callable[[str], ServedTable | None],
-    build_note: Callable[[], str | None],
+    no_table: Callable[[str], ApiError],
     validate: Callable[[Any], Any],
 ) -> list[BatchItem]:
     """Validate every item, group the good ones by hand, answer each group in one solve.
@@ -280,7 +269,7 @@ def grasp_batch(
     for hand, (ids, reqs) in groups.items():
         served = served_for(hand)
         if served is None:
-            missing = no_table(hand, build_note())
+            missing = no_table(hand)
             results.extend(_fail(i, missing) for i in ids)
         else:
             results.extend(grasp_table_batch(served, ids, reqs))
@@ -293,7 +282,6 @@ __all__ = [
     "grasp_batch",
     "grasp_optimal",
     "hand_context",
-    "no_table",
     "pose_of",
     "resolve_hand",
     "table_query",

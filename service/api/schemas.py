@@ -301,6 +301,10 @@ class RebuildRequest(_Inbound):
     width_max: PositiveLength | None = None
     threshold: PositiveLength | None = Field(default=None, description="fit error threshold, m")
     workers: Annotated[int, Field(strict=True, ge=1, le=256)] | None = None
+    activate: Annotated[bool, Field(strict=True)] = Field(
+        default=True,
+        description="serve the set once published; false: publish it ready, keep the active one",
+    )
 
 
 class JobOut(BaseModel):
@@ -335,3 +339,24 @@ class Health(BaseModel):
 class Ready(BaseModel):
     status: Literal["ready"]
     tables: dict[str, int] = Field(description="hand → active table version")
+
+
+class BuildBrief(BaseModel):
+    id: str
+    state: Literal["queued", "running", "succeeded", "failed", "cancelled"]
+    progress: float
+    message: str | None
+    error: str | None
+    finished_at: datetime | None
+
+
+class NotReady(BaseModel):
+    """503 from /readyz: the error body plus the default hand's newest build."""
+
+    error: Literal["warming_up", "no_table"]
+    message: str
+    field: None = None
+    build: BuildBrief | None = Field(description="the default hand's newest build job")
+    retry_in_seconds: float | None = Field(
+        description="when the failed default build is started again; null: not planned"
+    )

@@ -1,10 +1,13 @@
-"""The running service: store, in-memory tables, build runner and the background poller.
+"""The running service: store, in-memory tables, kernels, build runner and the background poller.
 
 Created by the app's lifespan (``AppState.start``), nothing at import. Start-up order: migrate
 the store (Alembic), fail jobs whose builder died while no server watched, load the active
-table sets, start the default build if nothing is served (``GRASP_BUILD_ON_START``), then
-poll: every ``GRASP_TABLE_POLL_SECONDS`` reap finished or dead builds and pick up a newly
-active set (a build finishing, a rollback, a build run from the CLI by another process).
+table sets, start the default build if nothing is served (``GRASP_BUILD_ON_START``), start
+compiling (or loading) the kernels in a thread, then poll: every ``GRASP_TABLE_POLL_SECONDS``
+reap finished or dead builds, pick up a newly active set (a build finishing, a rollback, a build
+run from the CLI by another process) and start the default build again when it failed
+(:mod:`service.api.autobuild`). The service is ready once its kernels are and the default hand
+has a table set.
 """
 
 from __future__ import annotations
@@ -15,13 +18,17 @@ import threading
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
 
+from service.api import autobuild
+from service.api.errors import ApiError
 from service.api.jobs import BuildRunner
 from service.api.metrics import Metrics
-from service.api.served import ServedTable, shipped_hands
+from service.api.served import ServedTable, hand_context, shipped_hands
 from service.api.table_cache import TableCache
+from service.core.warmup import KernelLoadWatch, warm_kernels
 from service.settings import Settings
-from service.store import db
+from service.store import db, repository
 from service.store.errors import JobAlreadyRunning
+from service.store.models import utcnow
 
 log = logging.getLogger("service")
 
@@ -34,8 +41,12 @@ class AppState:
         self.metrics = metrics
         self.tables = TableCache(self.factory, shipped_hands(), metrics)
         self.runner = BuildRunner(settings, self.factory, metrics)
+        self.outlook = autobuild.BuildOutlook(None, 0, None)  # the default hand's build
+        self.kernels_ready = threading.Event()
+        self.kernel_error: str | None = None
         self._stop = threading.Event()
         self._poller: threading.Thread | None = None
+        self._late_loads: KernelLoadWatch | None = None
 
     @classmethod
     def start(cls, settings: Settings, metrics: Metrics) -> AppState:
@@ -44,7 +55,10 @@ class AppState:
         state.runner.reap()
         state.tables.refresh()
         if settings.build_on_start:
-            state.first_build()
+            state.start_default_build()
+        state._read_outlook()
+        # Not joined at stop: a compile cannot be interrupted, and a stop must stay quick.
+        threading.Thread(target=state._warm, name="kernel-warmup", daemon=True).start()
         state._poller = threading.Thread(target=state._poll, name="table-poller", daemon=True)
         state._poller.start()
         log.info(
@@ -53,10 +67,12 @@ class AppState:
         )
         return state
 
-    def first_build(self) -> None:
-        """Start the default hand's build when it has no active set and none is running."""
+    # --- the default build -----------------------------------------------------------------
+
+    def start_default_build(self) -> None:
+        """Start the default hand's build unless it is served or a build is running."""
         hand = self.settings.default_hand
-        if self.tables.get(hand) is not None or self.runner.note is not None:
+        if self.tables.get(hand) is not None:
             return
         try:
             job = self.runner.start(hand)
@@ -64,13 +80,78 @@ class AppState:
             return
         log.info("no active table set: started the default build", extra={"job": job.id})
 
+    def _read_outlook(self) -> None:
+        with self.factory() as session:
+            jobs = repository.recent_jobs(session, self.settings.default_hand, autobuild.HISTORY)
+            self.outlook = autobuild.outlook(self.settings, jobs)
+
+    def _retry_default_build(self) -> None:
+        due = self.outlook.retry_at
+        if due is None or due > utcnow() or self.tables.get(self.settings.default_hand):
+            return
+        log.info(
+            "retrying the default build",
+            extra={"failures": self.outlook.failures, "last": self.outlook.latest},
+        )
+        self.start_default_build()
+        self._read_outlook()
+
+    # --- kernels ---------------------------------------------------------------------------
+
+    def _warm(self) -> None:
+        try:
+            seconds = warm_kernels(self.settings.default_hand)
+            for hand in sorted(shipped_hands()):
+                hand_context(hand)
+        except Exception as exc:  # a bug in the online path: never ready, and say why
+            log.exception("compiling the kernels failed")
+            self.kernel_error = f"{type(exc).__name__}: {exc}"
+            return
+        self.metrics.kernel_warmup_seconds.set(seconds)
+        self._late_loads = KernelLoadWatch(self.metrics.kernel_loads_after_ready.inc).start()
+        self.kernels_ready.set()
+        log.info("kernels ready", extra={"seconds": round(seconds, 3)})
+
+    def require_kernels(self) -> None:
+        """503 ``warming_up`` until every kernel of the request path is compiled or loaded."""
+        if self.kernels_ready.is_set():
+            return
+        if self.kernel_error is not None:
+            raise ApiError(503, "warming_up", f"compiling the kernels failed: {self.kernel_error}")
+        raise ApiError(
+            503,
+            "warming_up",
+            "the server is loading its compiled kernels (compiling them takes about a minute on "
+            "a CPU it has not run on before); retry shortly",
+            headers={"Retry-After": "5"},
+        )
+
+    # --- serving ---------------------------------------------------------------------------
+
     def served(self, hand: str) -> ServedTable | None:
         return self.tables.get(hand)
 
+    def why_not_served(self, hand: str) -> str:
+        """Why ``hand`` has no table set, and what the server is doing about it."""
+        view = self.outlook
+        if hand != self.settings.default_hand:  # rare: read its newest job now
+            with self.factory() as session:
+                jobs = repository.recent_jobs(session, hand, 1)
+            view = autobuild.BuildOutlook(autobuild.job_brief(jobs[0]) if jobs else None, 0, None)
+        refused = self.tables.refused(hand)
+        return autobuild.why_not_served(hand, view, self.settings, utcnow(), refused)
+
+    def no_table(self, hand: str) -> ApiError:
+        return ApiError(503, "no_table", self.why_not_served(hand))
+
+    # --- the poller ------------------------------------------------------------------------
+
     def tick(self) -> None:
-        """One poll: reap builds, pick up a newly active table set."""
+        """One poll: reap builds, pick up a newly active table set, retry the default build."""
         self.runner.reap()
         self.tables.refresh()
+        self._read_outlook()
+        self._retry_default_build()
 
     def _poll(self) -> None:
         while not self._stop.wait(self.settings.table_poll_seconds):
@@ -81,6 +162,8 @@ class AppState:
 
     def stop(self) -> None:
         self._stop.set()
+        if self._late_loads is not None:
+            self._late_loads.stop()
         if self._poller is not None:
             self._poller.join(timeout=10)
         self.runner.stop()

@@ -9,7 +9,6 @@ activation through the API.
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import threading
 from collections.abc import Iterable
@@ -17,9 +16,10 @@ from collections.abc import Iterable
 from sqlalchemy.orm import Session, sessionmaker
 
 from service.api.metrics import Metrics
-from service.api.served import ServedTable
+from service.api.served import ServedTable, hand_context
 from service.core.tables import GraspTable
 from service.store import repository
+from service.store.errors import HandModelMismatch
 
 log = logging.getLogger("service.tables")
 
@@ -33,7 +33,8 @@ class TableCache:
         self._metrics = metrics
         self._served: dict[str, ServedTable] = {}
         self._refresh_lock = threading.Lock()
-        self._broken: dict[str, int] = {}  # hand → version that failed to load (logged once)
+        # hand → (version, why) of an active set that cannot be served (reported once)
+        self._broken: dict[str, tuple[int, str]] = {}
 
     def get(self, hand: str) -> ServedTable | None:
         return self._served.get(hand)
@@ -50,12 +51,13 @@ class TableCache:
                 current = self._served.get(hand)
                 if version is None or (current is not None and current.version == version):
                     continue
-                if self._broken.get(hand) == version:
+                if self._broken.get(hand, (None,))[0] == version:
                     continue
                 served = self._load(session, hand, version)
                 if served is None:
                     continue
                 self._served = {**self._served, hand: served}  # the atomic swap
+                self._broken.pop(hand, None)
                 self._metrics.active_version.labels(hand).set(version)
                 self._metrics.table_swaps.labels(hand).inc()
                 previous = None if current is None else current.version
@@ -66,22 +68,25 @@ class TableCache:
                 changed.append(hand)
             return changed
 
+    def refused(self, hand: str) -> str | None:
+        """Why the active set of ``hand`` is not served, while it is not; else None."""
+        broken = self._broken.get(hand)
+        return None if broken is None else broken[1]
+
     def _load(self, session: Session, hand: str, version: int) -> ServedTable | None:
         try:
             table_set = repository.get_table_set(session, version)
+            # Answers are solved with this server's model: a set fitted for another is refused.
+            repository.check_hand_model(table_set, hand_context(hand).model.to_json())
             regions = repository.load_regions(session, version)
-            served = ServedTable.from_table(GraspTable.from_store(table_set, regions))
-            shipped = hashlib.sha256(served.hand.model.to_json().encode()).hexdigest()
-            if table_set.hand_sha256 != shipped:
-                # Answers are solved with the shipped model: they stay kinematically exact,
-                # but the surfaces were fitted for the other one. Rebuild to match.
-                log.warning(
-                    "table set built for another version of the hand model",
-                    extra={"hand": hand, "version": version},
-                )
-            return served
-        except Exception:
+            return ServedTable.from_table(GraspTable.from_store(table_set, regions))
+        except HandModelMismatch as exc:
+            log.warning(
+                "table set not served", extra={"hand": hand, "version": version, "reason": str(exc)}
+            )
+            self._broken[hand] = (version, str(exc))
+        except Exception as exc:
             # Keep serving the previous set; a broken set is reported once, not every poll.
             log.exception("cannot load table set", extra={"hand": hand, "version": version})
-            self._broken[hand] = version
-            return None
+            self._broken[hand] = (version, f"table set {version} cannot be loaded: {exc}")
+        return None

@@ -54,6 +54,18 @@ class TableSetImmutable(StoreError):
         self.status = status
 
 
+class HandModelMismatch(StoreError):
+    """A table set is served only with the hand model it was built and fitted with."""
+
+    def __init__(self, version: int, hand: str, why: str) -> None:
+        super().__init__(
+            f"table set {version} cannot be served: {why}; rebuild it for this server's "
+            f"{hand!r} model (POST /admin/rebuild or `python -m offline build --hand {hand}`)"
+        )
+        self.version = version
+        self.hand = hand
+
+
 class TableSetIncomplete(StoreError):
     """A set cannot be finished before every grid point has its sample."""
 

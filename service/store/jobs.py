@@ -4,6 +4,10 @@ Why: a build runs as a separate process that the server cannot watch directly. T
 reports through its job row (state, progress, heartbeat); the server reads it. A process that
 is killed stops heartbeating, and ``mark_stale_jobs_failed`` turns its job, and the table set
 it was writing, into ``failed``, which frees the slot for the next build. Nothing here commits.
+
+A job ends once: ``start_job`` moves it from queued to running and ``end_job`` from queued or
+running to an end state, each by one conditional UPDATE, so whoever ends it first (the builder
+publishing, an API cancel, the watchdog) decides its state and nobody overwrites it after.
 """
 
 from __future__ import annotations
@@ -45,11 +49,14 @@ _UPDATABLE = frozenset(
 _TERMINAL = frozenset((JobState.SUCCEEDED, JobState.FAILED, JobState.CANCELLED))
 
 
+PROGRESS_DIGITS = 3  # a tenth of a percent: finer steps say nothing to a person watching
+
+
 def _check_progress(progress: float) -> float:
     progress = float(progress)
     if not (math.isfinite(progress) and 0.0 <= progress <= 1.0):
         raise ValueError(f"progress must be in [0, 1], got {progress}")
-    return progress
+    return round(progress, PROGRESS_DIGITS)
 
 
 def create_job(
@@ -137,20 +144,82 @@ def running_job(session: Session, hand: str | None = None) -> BuildJob | None:
     return session.scalars(query.execution_options(populate_existing=True)).first()
 
 
-def heartbeat(session: Session, job_id: str, progress: float, message: str | None = None) -> str:
-    """Record that the build of ``job_id`` is alive at ``progress``; the job's state now.
-
-    A build should stop when the state returned is no longer ``running`` (it was cancelled,
-    or declared dead by ``mark_stale_jobs_failed``). ``message=None`` keeps the old message.
-    """
-    values: dict[str, Any] = {"heartbeat_at": utcnow(), "progress": _check_progress(progress)}
-    if message is not None:
-        values["message"] = message
-    session.execute(update(BuildJob).where(BuildJob.id == job_id).values(values))
+def _state(session: Session, job_id: str) -> str:
     state = session.scalar(select(BuildJob.state).where(BuildJob.id == job_id))
     if state is None:
         raise JobNotFound(job_id)
     return state
+
+
+def start_job(session: Session, job_id: str, pid: int) -> str:
+    """Move a ``queued`` job to ``running`` for the builder process ``pid``; the job's state
+    now (anything but ``running`` means it ended before it started: the build must not run)."""
+    now = utcnow()
+    session.execute(
+        update(BuildJob)
+        .where(BuildJob.id == job_id, BuildJob.state == JobState.QUEUED.value)
+        .values(state=JobState.RUNNING.value, pid=pid, started_at=now, heartbeat_at=now)
+    )
+    return _state(session, job_id)
+
+
+def end_job(
+    session: Session,
+    job_id: str,
+    state: JobState,
+    *,
+    error: str | None = None,
+    message: str | None = None,
+) -> bool:
+    """End a queued or running job in ``state``; False (and nothing changed) if it had
+    already ended. Succeeded sets progress 1."""
+    if state not in _TERMINAL:
+        raise ValueError(f"{state!r} is not an end state")
+    values: dict[str, Any] = {"state": state.value, "finished_at": utcnow(), "error": error}
+    if message is not None:
+        values["message"] = message
+    if state == JobState.SUCCEEDED:
+        values["progress"] = 1.0
+    result = session.execute(
+        update(BuildJob)
+        .where(BuildJob.id == job_id, BuildJob.state.in_(ACTIVE_JOB_STATES))
+        .values(values)
+        .execution_options(synchronize_session=False)
+    )
+    ended = bool(result.rowcount)  # type: ignore[attr-defined]
+    if not ended:
+        _state(session, job_id)  # JobNotFound for an unknown job
+    return ended
+
+
+def recent_jobs(session: Session, hand: str, limit: int = 1) -> list[BuildJob]:
+    """The newest ``limit`` jobs of ``hand`` in any state, newest first."""
+    query = (
+        select(BuildJob)
+        .where(BuildJob.hand == hand)
+        .order_by(BuildJob.created_at.desc())
+        .limit(limit)
+        .execution_options(populate_existing=True)
+    )
+    return list(session.scalars(query))
+
+
+def heartbeat(session: Session, job_id: str, progress: float, message: str | None = None) -> str:
+    """Record that the build of ``job_id`` is alive at ``progress``; the job's state now.
+
+    A build should stop when the state returned is no longer ``running`` (it was cancelled,
+    or declared dead by ``mark_stale_jobs_failed``); an ended job is left as it is.
+    ``message=None`` keeps the old message.
+    """
+    values: dict[str, Any] = {"heartbeat_at": utcnow(), "progress": _check_progress(progress)}
+    if message is not None:
+        values["message"] = message
+    session.execute(
+        update(BuildJob)
+        .where(BuildJob.id == job_id, BuildJob.state == JobState.RUNNING.value)
+        .values(values)
+    )
+    return _state(session, job_id)
 
 
 def mark_stale_jobs_failed(

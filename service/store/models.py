@@ -88,6 +88,7 @@ class TableSetStatus(StrEnum):
     BUILDING = "building"
     READY = "ready"
     FAILED = "failed"
+    CANCELLED = "cancelled"
 
 
 class JobState(StrEnum):
@@ -130,8 +131,9 @@ class Hand(Base):
 class TableSet(Base):
     """One build's result; immutable once ``status`` is ``ready``.
 
-    ``hand_sha256`` is the SHA-256 of the hand's ``model_json`` when the set was created, so a
-    reader can tell whether the set was built for the hand model it has now.
+    ``hand_model`` is the hand model document the set was built and fitted with, and
+    ``hand_sha256`` its SHA-256: a server serves the set only with that same model. Sets built
+    before the model was stored have ``hand_model`` NULL and are not served.
     """
 
     __tablename__ = "table_sets"
@@ -144,6 +146,7 @@ class TableSet(Base):
     version: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
     hand: Mapped[str] = mapped_column(ForeignKey("hands.name"), index=True)
     hand_sha256: Mapped[str] = mapped_column(String(64))
+    hand_model: Mapped[str | None] = mapped_column(Text)
     status: Mapped[str] = mapped_column(String(STATE_LENGTH))
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     finished_at: Mapped[datetime | None]

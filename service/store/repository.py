@@ -25,6 +25,7 @@ from sqlalchemy.orm import Session
 
 from service.store import convert
 from service.store.errors import (
+    HandModelMismatch,
     HandNotFound,
     TableSetActive,
     TableSetImmutable,
@@ -34,10 +35,13 @@ from service.store.errors import (
 )
 from service.store.jobs import (
     create_job,
+    end_job,
     get_job,
     heartbeat,
     mark_stale_jobs_failed,
+    recent_jobs,
     running_job,
+    start_job,
     update_job,
 )
 from service.store.models import ActiveTableSet, Hand, TableSet, TableSetStatus, utcnow
@@ -57,11 +61,13 @@ __all__ = [
     "SAMPLE_COLUMNS",
     "activate",
     "active_version",
+    "check_hand_model",
     "count_regions",
     "count_samples",
     "create_job",
     "create_table_set",
     "delete_table_set",
+    "end_job",
     "fail_table_set",
     "finish_table_set",
     "get_hand",
@@ -76,7 +82,10 @@ __all__ = [
     "load_sample_columns",
     "load_samples",
     "mark_stale_jobs_failed",
+    "model_sha256",
+    "recent_jobs",
     "running_job",
+    "start_job",
     "update_job",
     "upsert_hand",
 ]
@@ -85,9 +94,16 @@ __all__ = [
 # --- hands ---------------------------------------------------------------------------------
 
 
-def upsert_hand(session: Session, name: str, model_json: str) -> None:
-    """Store the hand model ``model_json`` (a JSON document) under ``name``, replacing it."""
+def upsert_hand(session: Session, name: str, model_json: str) -> bool:
+    """Store the hand model ``model_json`` (a JSON document) under ``name``, replacing a
+    different one; False when the row already holds exactly this model (nothing is written).
+
+    The row is the newest model registered for the name; a table set keeps its own copy.
+    """
     json.loads(model_json)  # refuse what is not JSON (ValueError) before it is stored
+    current = session.get(Hand, name, populate_existing=True)
+    if current is not None and current.model_json == model_json:
+        return False
     now = utcnow()
     upsert(
         session,
@@ -96,6 +112,7 @@ def upsert_hand(session: Session, name: str, model_json: str) -> None:
         key=("name",),
         changing=("model_json", "updated_at"),
     )
+    return True
 
 
 def get_hand(session: Session, name: str) -> Hand:
@@ -107,6 +124,11 @@ def get_hand(session: Session, name: str) -> Hand:
 
 def list_hands(session: Session) -> list[Hand]:
     return list(session.scalars(select(Hand).order_by(Hand.name)))
+
+
+def model_sha256(model_json: str) -> str:
+    """The checksum a table set records of its hand model document."""
+    return hashlib.sha256(model_json.encode()).hexdigest()
 
 
 # --- table sets ----------------------------------------------------------------------------
@@ -129,16 +151,21 @@ def create_table_set(
     grid_widths: Sequence[float] | npt.ArrayLike,
     *,
     job_id: str | None = None,
+    hand_model: str | None = None,
 ) -> int:
     """A new, empty set in status ``building`` for ``hand`` on the grid given; its version.
 
     ``grid_heights``/``grid_widths`` are the grid's coordinates in metres, ascending; a
-    sample's ``i``/``j`` index into them.
+    sample's ``i``/``j`` index into them. ``hand_model`` is the model document the set is
+    built with (default: the hand row's); the set keeps it, unchanged, for good.
     """
     hand_row = get_hand(session, hand)
+    model = hand_row.model_json if hand_model is None else hand_model
+    json.loads(model)
     table_set = TableSet(
         hand=hand,
-        hand_sha256=hashlib.sha256(hand_row.model_json.encode()).hexdigest(),
+        hand_sha256=model_sha256(model),
+        hand_model=model,
         status=TableSetStatus.BUILDING,
         params=convert.to_jsonable(params),
         grid_heights=_grid("grid_heights", grid_heights),
@@ -206,22 +233,52 @@ def finish_table_set(
     return table_set
 
 
-def fail_table_set(session: Session, version: int, error: str) -> None:
-    """Mark a set that is not ``ready`` as ``failed`` with ``error``; it can never be served."""
+def fail_table_set(
+    session: Session,
+    version: int,
+    error: str,
+    *,
+    status: TableSetStatus = TableSetStatus.FAILED,
+) -> bool:
+    """End a ``building`` set as ``failed`` (or ``cancelled``) with ``error``; it can never be
+    served. False if it had already ended so (the first end stays); ``TableSetImmutable`` for
+    a ``ready`` set."""
+    if status not in (TableSetStatus.FAILED, TableSetStatus.CANCELLED):
+        raise ValueError(f"a set ends failed or cancelled, not {status!r}")
     table_set = get_table_set(session, version)
     if table_set.status == TableSetStatus.READY:
         raise TableSetImmutable(version, table_set.status)
-    table_set.status = TableSetStatus.FAILED
+    if table_set.status != TableSetStatus.BUILDING:
+        return False
+    table_set.status = status
     table_set.error = error
     table_set.finished_at = utcnow()
     session.flush()
+    return True
 
 
-def activate(session: Session, hand: str, version: int) -> int | None:
+def check_hand_model(table_set: TableSet, model_json: str) -> None:
+    """``HandModelMismatch`` unless ``table_set`` was built with the hand model ``model_json``
+    (the same JSON document, whatever its formatting)."""
+    if table_set.hand_model is None:
+        why = "it was built before table sets kept their hand model, so its model is unknown"
+        raise HandModelMismatch(table_set.version, table_set.hand, why)
+    if json.loads(table_set.hand_model) != json.loads(model_json):
+        why = (
+            f"it was built with another {table_set.hand!r} model (sha256 "
+            f"{table_set.hand_sha256[:12]}…, this server's is {model_sha256(model_json)[:12]}…)"
+        )
+        raise HandModelMismatch(table_set.version, table_set.hand, why)
+
+
+def activate(
+    session: Session, hand: str, version: int, *, hand_model: str | None = None
+) -> int | None:
     """Serve the ``ready`` set ``version`` for ``hand``; the version served before, if any.
 
     The flip is one INSERT-or-UPDATE of the hand's pointer in the caller's transaction; the
-    previous set and its rows are untouched, so rolling back is activating it again.
+    previous set and its rows are untouched, so rolling back is activating it again. With
+    ``hand_model`` (the model the caller solves with) a set built with another is refused.
     """
     table_set = session.scalars(
         select(TableSet)
@@ -233,6 +290,8 @@ def activate(session: Session, hand: str, version: int) -> int | None:
         raise TableSetNotFound(version, hand)
     if table_set.status != TableSetStatus.READY:
         raise TableSetNotReady(version, table_set.status)
+    if hand_model is not None:
+        check_hand_model(table_set, hand_model)
     previous = active_version(session, hand)
     upsert(
         session,

@@ -89,11 +89,17 @@ def kill_builders(app: Any) -> None:
         proc.wait()
 
 
+KERNEL_TIMEOUT = 300.0  # s: compiling every kernel of a cold cache on a loaded machine
+
+
 @contextlib.contextmanager
-def serve(settings: Settings) -> Iterator[TestClient]:
-    """A TestClient with the app's lifespan running; its builders are killed at the end."""
+def serve(settings: Settings, *, warm: bool = True) -> Iterator[TestClient]:
+    """A TestClient with the app's lifespan running (and, with ``warm``, its kernels ready);
+    its builders are killed at the end."""
     with TestClient(create_app(settings)) as c:
         try:
+            if warm:
+                assert c.app.state.grasp.kernels_ready.wait(KERNEL_TIMEOUT), "kernels not ready"
             yield c
         finally:
             kill_builders(c.app)

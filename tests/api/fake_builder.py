@@ -3,7 +3,8 @@
 Arguments as the real builder's (unknown ones ignored). ``FAKE_BUILD_MODE`` picks a behaviour:
 ``succeed`` (heartbeat for ``FAKE_BUILD_SECONDS``, then the real mini build),
 ``hang`` (write a building set, heartbeat until SIGTERM, then mark the job cancelled),
-``ignore_term`` (as hang, but ignores SIGTERM), ``crash`` (exit 3 while running).
+``ignore_term`` (as hang, but ignores SIGTERM), ``crash`` (exit 3 while running),
+``silent`` (running, then no heartbeat ever again: what the watchdog is for).
 """
 
 from __future__ import annotations
@@ -26,25 +27,29 @@ def main() -> int:
     parser = argparse.ArgumentParser()
     parser.add_argument("--hand", required=True)
     parser.add_argument("--job-id", required=True)
-    parser.add_argument("--database-url", required=True)
+    parser.add_argument("--no-activate", dest="activate", action="store_false")
     args, _ = parser.parse_known_args()
+    url = os.environ["GRASP_DATABASE_URL"]  # as the real builder: never on the command line
     mode = os.environ.get("FAKE_BUILD_MODE", "succeed")
     seconds = float(os.environ.get("FAKE_BUILD_SECONDS", "0.5"))
-    engine = db.make_engine(args.database_url)
+    engine = db.make_engine(url)
     factory = db.make_session_factory(engine)
     job = args.job_id
 
     def cancelled(signum: int, frame: object) -> None:
         with factory.begin() as session:
-            repository.update_job(session, job, state=JobState.CANCELLED, error="SIGTERM")
-        raise SystemExit(0)
+            repository.end_job(session, job, JobState.CANCELLED, error="SIGTERM")
+        raise SystemExit(4)
 
     signal.signal(signal.SIGTERM, signal.SIG_IGN if mode == "ignore_term" else cancelled)
     with factory.begin() as session:
-        repository.update_job(session, job, state=JobState.RUNNING, pid=os.getpid())
+        repository.start_job(session, job, os.getpid())
         repository.heartbeat(session, job, 0.0, "starting")
     if mode == "crash":
         return 3
+    if mode == "silent":
+        while True:
+            time.sleep(1)
     if mode in ("hang", "ignore_term"):
         with factory.begin() as session:
             version = repository.create_table_set(
@@ -61,7 +66,7 @@ def main() -> int:
             repository.heartbeat(session, job, 0.5, "sweeping")
         time.sleep(0.05)
     engine.dispose()
-    build_mini(args.database_url, job_id=job)  # marks the job succeeded
+    build_mini(url, job_id=job, activate=args.activate)  # marks the job succeeded
     return 0
 
 

@@ -32,7 +32,8 @@ def build_params() -> BuildParams:
     return BuildParams(hand=HAND, grid=grid, workers=1, off_grid_samples=20)
 
 
-def build_mini(url: str, job_id: str | None = None) -> int:
-    """Build, validate, publish and activate the mini table set at ``url``; its version."""
-    version, _summary = run_build(build_params(), url, job_id)
+def build_mini(url: str, job_id: str | None = None, activate: bool = True) -> int:
+    """Build, validate, publish and (by default) activate the mini table set at ``url``; its
+    version."""
+    version, _summary = run_build(build_params(), url, job_id, activate=activate)
     return version

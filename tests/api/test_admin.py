@@ -47,6 +47,14 @@ def wait_building(client: TestClient, admin: dict[str, str], job_id: str) -> dic
     )
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
 def served_version(client: TestClient) -> int:
     r = client.post("/grasp", json=QUERY)
     assert r.status_code == 200, r.text
@@ -125,12 +133,17 @@ def test_one_build_at_a_time_and_cancel(
 
     r = client.post(f"/admin/jobs/{first['id']}/cancel", headers=admin)
     assert r.status_code == 202
-    ended = wait_state(client, admin, first["id"], "cancelled", "failed")
-    assert ended["state"] == "cancelled"
-    wait_for(lambda: client.get(f"/tables/{building}").json()["status"] == "failed")
+    assert r.json()["state"] == "cancelled"  # at once, before the builder has even stopped
+    assert r.json()["error"] == "cancelled through the API"
+    assert client.get(f"/tables/{building}").json()["status"] == "cancelled"
     r = client.post(f"/admin/jobs/{first['id']}/cancel", headers=admin)
     assert r.status_code == 409 and "already cancelled" in r.json()["message"]
     assert served_version(client) == 1
+    # The builder's own SIGTERM handler cannot overwrite the end state, and the counter
+    # follows it once the process is reaped.
+    wait_for(lambda: 'grasp_build_jobs_total{state="cancelled"} 1.0' in client.get("/metrics").text)
+    assert job(client, admin, first["id"])["state"] == "cancelled"
+    assert 'state="failed"' not in client.get("/metrics").text
     # The slot is free again.
     third = client.post("/admin/rebuild", headers=admin)
     assert third.status_code == 202
@@ -142,11 +155,11 @@ def test_cancel_kills_a_build_that_ignores_sigterm(
     monkeypatch.setenv("FAKE_BUILD_MODE", "ignore_term")
     started = client.post("/admin/rebuild", headers=admin).json()
     wait_state(client, admin, started["id"], "running")
-    client.post(f"/admin/jobs/{started['id']}/cancel", headers=admin)
-    ended = wait_state(client, admin, started["id"], "cancelled", "failed", timeout=15)
-    assert ended["state"] == "cancelled"  # after the 1 s grace period and SIGKILL
-    with pytest.raises(ProcessLookupError):
-        os.kill(started["pid"], 0)
+    r = client.post(f"/admin/jobs/{started['id']}/cancel", headers=admin)
+    assert r.json()["state"] == "cancelled"
+    # gone after the 1 s grace period and SIGKILL (reaped by the server, so not a zombie)
+    wait_for(lambda: not _alive(started["pid"]), timeout=30)
+    assert job(client, admin, started["id"])["state"] == "cancelled"
 
 
 def test_build_killed_with_sigkill_leaves_the_served_set_and_fails(
@@ -267,8 +280,9 @@ def test_a_stopping_server_cancels_its_build(
     factory = db.make_session_factory(db.make_engine(seeded_url))
     with factory.begin() as session:
         ended = repository.get_job(session, started["id"])
-        assert ended.state == "cancelled"
-        assert repository.get_table_set(session, building["table_set_version"]).status == "failed"
+        assert ended.state == "cancelled" and ended.error == "cancelled: the server stopped"
+        version = building["table_set_version"]
+        assert repository.get_table_set(session, version).status == "cancelled"
 
 
 def test_rebuild_refuses_a_grid_too_large_to_build(

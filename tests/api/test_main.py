@@ -12,6 +12,7 @@ from pathlib import Path
 
 import httpx
 
+from service.store import db, repository
 from tests.api.conftest import FAKE_BUILDER, wait_for
 from tests.api.test_hot_swap import QUERY, free_port
 
@@ -72,3 +73,28 @@ def test_several_workers(seeded_url: str, tmp_path: Path) -> None:
         for _ in range(10):
             r = httpx.post(f"{base}/grasp", json=QUERY)
             assert r.status_code == 200
+
+
+def test_several_workers_on_an_empty_store_start_exactly_one_first_build(tmp_path: Path) -> None:
+    fresh = f"sqlite:///{tmp_path / 'fresh' / 'grasp.db'}"
+    with service(fresh, tmp_path / "server.log", GRASP_WORKERS="2") as base:
+        wait_for(lambda: _get(base, "/readyz") == 200, timeout=120)
+    engine = db.make_engine(fresh)
+    with db.make_session_factory(engine)() as session:
+        jobs = repository.recent_jobs(session, "allegro_right", 10)
+    engine.dispose()
+    assert [j.state for j in jobs] == ["succeeded"], [(j.state, j.error) for j in jobs]
+
+
+def test_no_kernel_is_compiled_or_loaded_after_ready(seeded_url: str) -> None:
+    """In a fresh process: once /readyz says ready, table, refined, batch and optimal queries
+    make numba neither compile nor load anything."""
+    probe = Path(__file__).with_name("kernel_probe.py")
+    out = subprocess.run(
+        [sys.executable, str(probe), seeded_url], cwd=ROOT, capture_output=True, text=True,
+        timeout=900, check=False,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    assert result["statuses"] == [200] * len(result["statuses"]), result
+    assert result["loads"] == 0 and not result["metric_counted"], result

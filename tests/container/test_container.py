@@ -47,8 +47,12 @@ STOP_GRACE_S = 20  # `stop -t`: SIGTERM, then SIGKILL after this many seconds
 # died of SIGTERM as 143. 137 (128 + SIGKILL) would mean the grace period ran out.
 CLEAN_EXIT_CODES = {0, 143}
 FIRST_READY_TIMEOUT_S = float(os.environ.get("GRASP_CONTAINER_READY_TIMEOUT", "900"))
-READY_AGAIN_TIMEOUT_S = 120.0  # a second start only loads the active set: no build
-READY_AGAIN_EXPECTED_S = 60.0
+# A second start only loads the active set (no build), but on "another CPU" (see below) it
+# compiles the request path's kernels first: ~30 s, more on a loaded machine.
+READY_AGAIN_TIMEOUT_S = 600.0
+# NUMBA_CPU_NAME=generic gives numba another CPU than the one the image's kernel cache was
+# built for, as a container moved to another host meets it: every kernel is compiled again.
+ANOTHER_CPU = "generic"
 
 
 # --- lint ---------------------------------------------------------------------------------------
@@ -263,7 +267,7 @@ def test_image_serves_runs_unprivileged_stops_gracefully_and_keeps_its_store(
     base_url = f"http://127.0.0.1:{port}"
     engine.run("volume", "create", volume)
 
-    def run(name: str) -> Container:
+    def run(name: str, *env: str) -> Container:
         engine.run(
             "run", "--detach", "--name", name,
             # As an operator would run it: no capabilities, no privilege gain.
@@ -271,6 +275,7 @@ def test_image_serves_runs_unprivileged_stops_gracefully_and_keeps_its_store(
             "--volume", f"{volume}:/data",
             "--publish", f"127.0.0.1:{port}:8000",
             "--env", "GRASP_BUILD_RESOLUTION=0.01",
+            *[arg for e in env for arg in ("--env", e)],
             image,
             timeout=300,
         )  # fmt: skip
@@ -305,17 +310,24 @@ def test_image_serves_runs_unprivileged_stops_gracefully_and_keeps_its_store(
         assert stop_s < STOP_GRACE_S - 1, f"stop took {stop_s:.1f} s:\n{first.logs()}"
         assert code in CLEAN_EXIT_CODES, f"exit code {code}:\n{first.logs()}"
 
-        # 4. A new container on the same volume: the same table set, active without a rebuild.
+        # 4. A new container on the same volume, on "another CPU": the same table set, active
+        # without a rebuild, and every kernel of the request path compiled before /readyz.
         engine.run("rm", first.name)
-        second = run(names[1])
+        second = run(names[1], f"NUMBA_CPU_NAME={ANOTHER_CPU}")
         again_s = second.wait_ready(base_url, READY_AGAIN_TIMEOUT_S)
-        print(f"second /readyz after {again_s:.1f} s")
-        assert again_s < READY_AGAIN_EXPECTED_S, (
-            f"ready again only after {again_s:.1f} s: rebuilt?\n{second.logs()}"
-        )
+        print(f"second /readyz after {again_s:.1f} s (kernels compiled for another CPU)")
         again = _grasp(base_url)
         assert again["table_version"] == version, (again["table_version"], version)
+        status, tables = _http("GET", base_url + "/tables")
+        assert status == 200 and len(tables) == 1, f"rebuilt after restart: {tables}"
         assert not _builds_running(second), f"a build runs after restart: {_builds_running(second)}"
+        status, metrics = _http("GET", base_url + "/metrics")
+        late = [
+            line
+            for line in str(metrics).splitlines()
+            if line.startswith("grasp_kernel_loads_after_ready_total")
+        ]
+        assert late == ["grasp_kernel_loads_after_ready_total 0.0"], late
         engine.run("stop", "--time", str(STOP_GRACE_S), second.name, timeout=STOP_GRACE_S + 60)
     finally:
         for name in names:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
 import pytest
@@ -9,7 +10,8 @@ from alembic import command
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
 from alembic.script import ScriptDirectory
-from sqlalchemy import inspect
+from sqlalchemy import inspect, text
+from sqlalchemy.exc import IntegrityError
 
 from service.store import db
 from service.store.models import Base
@@ -114,3 +116,37 @@ def test_migrations_directory_ships_as_a_package() -> None:
     assert (directory / "__init__.py").is_file()
     assert (directory / "versions" / "__init__.py").is_file()
     assert (directory / "script.py.mako").is_file()
+
+
+def test_0002_keeps_the_model_of_sets_whose_hand_row_still_matches(url: str) -> None:
+    db.upgrade_to_head(url)
+    db.downgrade(url, "0001")
+    model = '{"name": "allegro_right"}'
+    sha = hashlib.sha256(model.encode()).hexdigest()
+    engine = db.make_engine(url)
+    rows = (
+        "INSERT INTO hands VALUES ('allegro_right', :model, :now, :now)",
+        "INSERT INTO table_sets (version, hand, hand_sha256, status, created_at, params, "
+        "grid_heights, grid_widths, n_samples, n_feasible, n_regions) VALUES "
+        "(1, 'allegro_right', :sha, 'ready', :now, '{}', '[0.01]', '[0.01]', 1, 1, 1), "
+        "(2, 'allegro_right', :other, 'failed', :now, '{}', '[0.01]', '[0.01]', 0, 0, 0)",
+    )
+    with engine.begin() as connection:
+        for row in rows:
+            connection.execute(
+                text(row), {"model": model, "sha": sha, "other": "0" * 64, "now": "2026-01-01"}
+            )
+    db.upgrade_to_head(url)
+    with engine.begin() as connection:
+        models = connection.execute(
+            text("SELECT version, hand_model FROM table_sets ORDER BY version")
+        ).all()
+        assert [tuple(r) for r in models] == [(1, model), (2, None)]
+        connection.execute(text("UPDATE table_sets SET status = 'cancelled' WHERE version = 2"))
+        with pytest.raises(IntegrityError):
+            connection.execute(text("UPDATE table_sets SET status = 'lost' WHERE version = 2"))
+    db.downgrade(url, "0001")  # a cancelled set reads as failed in the older schema
+    with engine.begin() as connection:
+        status = connection.execute(text("SELECT status FROM table_sets WHERE version = 2"))
+        assert status.scalar() == "failed"
+    engine.dispose()

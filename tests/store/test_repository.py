@@ -15,6 +15,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from service.store import db, repository
 from service.store.errors import (
+    HandModelMismatch,
     HandNotFound,
     JobAlreadyRunning,
     JobNotFound,
@@ -24,7 +25,7 @@ from service.store.errors import (
     TableSetNotFound,
     TableSetNotReady,
 )
-from service.store.models import BuildJob, Sample, utcnow
+from service.store.models import BuildJob, JobState, Sample, TableSetStatus, utcnow
 
 HAND = "allegro_right"
 HEIGHTS = [0.01, 0.02, 0.03]
@@ -446,3 +447,60 @@ def test_job_creation_is_serialised_across_connections(tmp_path) -> None:
         outcome.append("refused")
     thread.join()
     assert outcome == ["refused"]
+
+
+def test_a_job_ends_once_and_whoever_ends_it_first_decides(
+    factory: sessionmaker[Session],
+) -> None:
+    with factory.begin() as session:
+        job = repository.create_job(session, HAND, {})
+        assert repository.start_job(session, job.id, 4321) == "running"
+        assert repository.start_job(session, job.id, 9999) == "running"  # no second start
+        assert repository.get_job(session, job.id).pid == 4321
+        assert repository.end_job(session, job.id, JobState.CANCELLED, error="by the API")
+        # Later ends (the builder's own, the watchdog's) change nothing.
+        assert not repository.end_job(session, job.id, JobState.SUCCEEDED, message="published")
+        assert not repository.end_job(session, job.id, JobState.FAILED, error="SIGTERM")
+        assert repository.mark_stale_jobs_failed(session, timedelta(0), now=utcnow()) == []
+        assert repository.heartbeat(session, job.id, 0.9, "still here") == "cancelled"
+        ended = repository.get_job(session, job.id)
+        assert (ended.state, ended.error, ended.message) == ("cancelled", "by the API", None)
+        assert ended.progress == 0.0 and ended.finished_at is not None
+        with pytest.raises(ValueError, match="end state"):
+            repository.end_job(session, job.id, JobState.RUNNING)
+        with pytest.raises(JobNotFound):
+            repository.end_job(session, "0" * 32, JobState.FAILED)
+    with factory.begin() as session:  # a job cancelled while queued never starts
+        queued = repository.create_job(session, HAND, {})
+        repository.end_job(session, queued.id, JobState.CANCELLED)
+        assert repository.start_job(session, queued.id, 1) == "cancelled"
+
+
+def test_a_set_ends_once_failed_or_cancelled(factory: sessionmaker[Session]) -> None:
+    version = build(factory, finish=False)
+    with factory.begin() as session:
+        assert repository.fail_table_set(
+            session, version, "cancelled", status=TableSetStatus.CANCELLED
+        )
+        assert not repository.fail_table_set(session, version, "later failure")
+        table_set = repository.get_table_set(session, version)
+        assert (table_set.status, table_set.error) == ("cancelled", "cancelled")
+        with pytest.raises(ValueError):
+            repository.fail_table_set(session, version, "x", status=TableSetStatus.READY)
+
+
+def test_a_set_keeps_the_hand_model_it_was_built_with(factory: sessionmaker[Session]) -> None:
+    version = build(factory)
+    with factory.begin() as session:
+        built_with = repository.get_table_set(session, version).hand_model
+        assert built_with == json.dumps({"name": HAND})
+        assert repository.upsert_hand(session, HAND, json.dumps({"name": HAND, "v": 2}))
+        assert not repository.upsert_hand(session, HAND, json.dumps({"name": HAND, "v": 2}))
+        table_set = repository.get_table_set(session, version)
+        assert table_set.hand_model == built_with  # the row moved on, the set did not
+        repository.check_hand_model(table_set, '{ "name" : "allegro_right" }')  # same document
+        with pytest.raises(HandModelMismatch, match="another 'allegro_right' model"):
+            repository.check_hand_model(table_set, json.dumps({"name": HAND, "v": 2}))
+        with pytest.raises(HandModelMismatch):
+            repository.activate(session, HAND, version, hand_model=json.dumps({"v": 2}))
+        assert repository.activate(session, HAND, version, hand_model=built_with) is None

@@ -12,6 +12,7 @@ from service.api.errors import ApiError, error_responses
 from service.api.query import resolve_hand
 from service.api.routers.tables import Version
 from service.api.schemas import MAX_GRID_SAMPLES, ActivateResponse, JobOut, RebuildRequest
+from service.api.served import hand_context, shipped_hands
 from service.store import repository
 from service.store.models import BuildJob
 
@@ -74,8 +75,8 @@ def rebuild(state: StateDep, body: RebuildRequest | None = None) -> dict[str, An
     body = body or RebuildRequest()
     hand = resolve_hand(body.hand, state.settings.default_hand)
     _check_bounds(body)
-    overrides = body.model_dump(exclude={"hand"}, exclude_none=True)
-    return job_out(state.runner.start(hand, overrides))
+    overrides = body.model_dump(exclude={"hand", "activate"}, exclude_none=True)
+    return job_out(state.runner.start(hand, overrides, activate=body.activate))
 
 
 @router.get("/jobs/{job_id}", response_model=JobOut, responses=error_responses(404, 422))
@@ -108,8 +109,9 @@ async def activate(version: Version, state: StateDep) -> dict[str, Any]:
     def flip() -> dict[str, Any]:
         with state.factory.begin() as session:
             table_set = repository.get_table_set(session, version)
-            previous = repository.activate(session, table_set.hand, version)
             hand = table_set.hand
+            model = hand_context(hand).model.to_json() if hand in shipped_hands() else None
+            previous = repository.activate(session, hand, version, hand_model=model)
         state.tables.refresh()  # serve it before answering, not at the next poll
         return {"hand": hand, "version": version, "previous_version": previous}
 

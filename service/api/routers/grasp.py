@@ -49,6 +49,7 @@ def _json(content: Any) -> Response:
 async def grasp(body: GraspRequest, request: Request) -> Response:
     state: AppState = request.app.state.grasp
     if body.method == "optimal":
+        state.require_kernels()
         hand = resolve_hand(body.hand, state.settings.default_hand)
         served = state.served(hand)
         quality = served.quality if served is not None else QualityParams()
@@ -77,6 +78,7 @@ def _validate_item(raw: Any) -> GraspRequest:
 )
 async def grasp_many(body: GraspBatchRequest, request: Request) -> Response:
     state: AppState = request.app.state.grasp
+    state.require_kernels()
     limit = state.settings.batch_limit
     if len(body.items) > limit:
         raise ApiError(
@@ -90,7 +92,7 @@ async def grasp_many(body: GraspBatchRequest, request: Request) -> Response:
         body.items,
         default_hand=state.settings.default_hand,
         served_for=state.served,
-        build_note=lambda: state.runner.note,
+        no_table=state.no_table,
         validate=_validate_item,
     )
     succeeded = sum(1 for r in results if r["status"] == 200)

@@ -4,14 +4,15 @@ from __future__ import annotations
 
 from typing import Any
 
+import pydantic_core
 from fastapi import APIRouter
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 from starlette.responses import Response
 
 from service.api.deps import StateDep
-from service.api.errors import error_responses
-from service.api.query import no_table
-from service.api.schemas import Health, Ready
+from service.api.errors import ApiError
+from service.api.schemas import Health, NotReady, Ready
+from service.store.models import utcnow
 
 router = APIRouter(tags=["operations"])
 
@@ -24,13 +25,26 @@ async def healthz() -> dict[str, Any]:
 @router.get(
     "/readyz",
     response_model=Ready,
-    responses=error_responses(503),
-    summary="An active table set of the default hand is loaded",
+    responses={503: {"model": NotReady, "description": "Not ready yet, and why"}},
+    summary="The kernels are compiled and an active table set of the default hand is loaded",
 )
-async def readyz(state: StateDep) -> dict[str, Any]:
+async def readyz(state: StateDep) -> Any:
     hand = state.settings.default_hand
-    if state.served(hand) is None:
-        raise no_table(hand, state.runner.note)
+    try:
+        state.require_kernels()
+        if state.served(hand) is None:
+            raise state.no_table(hand)
+    except ApiError as exc:
+        view = state.outlook
+        body = {
+            **exc.body(),
+            "build": view.latest,
+            "retry_in_seconds": view.retry_in(utcnow()),
+        }
+        return Response(
+            pydantic_core.to_json(body), status_code=503, media_type="application/json",
+            headers=exc.headers,
+        )  # fmt: skip
     return {"status": "ready", "tables": state.tables.versions()}
 
 

@@ -1,0 +1,98 @@
+"""A build's heartbeat: a thread that reports the job alive for the whole build.
+
+Why a thread: the server declares a job dead after ``GRASP_JOB_STALE_SECONDS`` without a
+heartbeat, so a beat tied to progress dies in any long step (compiling the kernels takes about
+a minute on a cold cache, a gap-filling pass can take seconds). The thread beats every
+``HEARTBEAT_SECONDS`` with the phase and progress the build last set; "alive" then means "the
+process runs", never "it finished a step". When a beat finds the job ended elsewhere (cancelled
+through the API, failed by the watchdog) the thread interrupts the build: SIGTERM to the main
+thread, whose handler raises :class:`BuildCancelled`.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import threading
+from types import FrameType, TracebackType
+from typing import Any
+
+from sqlalchemy.orm import Session, sessionmaker
+
+from service.store import repository
+from service.store.errors import JobNotFound
+from service.store.models import JobState
+
+log = logging.getLogger("offline.build")
+HEARTBEAT_SECONDS = 1.0  # well inside GRASP_JOB_STALE_SECONDS (60 s by default)
+_ENDED_ELSEWHERE = (JobState.CANCELLED.value, JobState.FAILED.value)
+
+
+class BuildCancelled(Exception):
+    """The build was asked to stop (SIGTERM, Ctrl-C, or its job was ended elsewhere)."""
+
+
+class Heartbeat:
+    """``with Heartbeat(factory, job_id) as beat:`` runs the build; ``beat(progress, phase)``
+    sets what the next beats report. Inside, SIGTERM raises :class:`BuildCancelled`."""
+
+    def __init__(
+        self, factory: sessionmaker[Session], job_id: str, interval: float | None = None
+    ) -> None:
+        self.factory = factory
+        self.job_id = job_id
+        self.interval = HEARTBEAT_SECONDS if interval is None else interval
+        self.ended_as: str | None = None  # the job's state when a beat found it ended
+        self._report: tuple[float, str | None] = (0.0, None)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=f"heartbeat-{job_id}", daemon=True)
+        self._main = threading.main_thread().ident
+        self._previous: Any = None
+
+    def __call__(self, progress: float, phase: str | None = None) -> None:
+        self._report = (min(max(progress, 0.0), 1.0), phase)  # one assignment: thread-safe
+
+    def __enter__(self) -> Heartbeat:
+        self._previous = signal.signal(signal.SIGTERM, self._on_sigterm)
+        self.beat()
+        self._thread.start()
+        return self
+
+    def __exit__(
+        self,
+        kind: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self._stop.set()
+        self._thread.join(timeout=10 * self.interval)
+        signal.signal(signal.SIGTERM, self._previous)
+
+    def _on_sigterm(self, signum: int, frame: FrameType | None) -> None:
+        if self.ended_as is not None:
+            raise BuildCancelled(f"job {self.job_id} was {self.ended_as} elsewhere")
+        raise BuildCancelled("stopped by SIGTERM")
+
+    def beat(self) -> None:
+        """One heartbeat now; interrupts the build if its job has ended elsewhere."""
+        progress, phase = self._report
+        try:
+            with self.factory.begin() as session:
+                state = repository.heartbeat(session, self.job_id, progress, phase)
+        except JobNotFound:
+            state = JobState.CANCELLED.value  # the job row is gone: nobody wants the result
+        if state in _ENDED_ELSEWHERE and self.ended_as is None:
+            self.ended_as = state
+            if threading.get_ident() != self._main and self._main is not None:
+                signal.pthread_kill(self._main, signal.SIGTERM)
+            else:
+                raise BuildCancelled(f"job {self.job_id} was {state} elsewhere")
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.interval):
+            try:
+                self.beat()
+            except Exception as exc:  # a locked or unreachable store: beat again next time
+                log.warning("heartbeat failed", extra={"job": self.job_id, "error": str(exc)})
+            if self.ended_as is not None:
+                return
