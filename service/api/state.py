@@ -24,7 +24,7 @@ from service.api.jobs import BuildRunner
 from service.api.metrics import Metrics
 from service.api.served import ServedTable, hand_context, shipped_hands
 from service.api.table_cache import TableCache
-from service.core.warmup import KernelLoadWatch, warm_kernels
+from service.core.warmup import KernelLoadWatch, is_warm, warm_kernels
 from service.settings import Settings
 from service.store import db, repository
 from service.store.errors import JobAlreadyRunning
@@ -57,8 +57,10 @@ class AppState:
         if settings.build_on_start:
             state.start_default_build()
         state._read_outlook()
-        # Not joined at stop: a compile cannot be interrupted, and a stop must stay quick.
-        threading.Thread(target=state._warm, name="kernel-warmup", daemon=True).start()
+        if is_warm(settings.default_hand):  # another app of this process did it already
+            state._warm()
+        else:  # not joined at stop: a compile cannot be interrupted, and a stop must be quick
+            threading.Thread(target=state._warm, name="kernel-warmup", daemon=True).start()
         state._poller = threading.Thread(target=state._poll, name="table-poller", daemon=True)
         state._poller.start()
         log.info(

@@ -9,6 +9,7 @@ built here without a store) prepares them for every real table set.
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 
@@ -67,9 +68,25 @@ def probe_table(hand: str) -> GraspTable:
     )
 
 
+_warm: set[str] = set()  # hands warmed in this process: compiled code is the process's
+_warm_lock = threading.Lock()
+
+
+def is_warm(hand: str) -> bool:
+    """Whether :func:`warm_kernels` has run for ``hand`` in this process."""
+    return hand in _warm
+
+
 def warm_kernels(hand: str) -> float:
     """Run every compiled step of a table query, a batch, a refinement and an optimal search
     once for ``hand``; the seconds it took (compiling, loading from the cache, or neither)."""
+    with _warm_lock:
+        seconds = _run_online_path(hand)
+        _warm.add(hand)
+    return seconds
+
+
+def _run_online_path(hand: str) -> float:
     start = time.perf_counter()
     arrays_for(hand)  # the hand's constants come from the forward-kinematics kernel
     table = probe_table(hand)

@@ -139,6 +139,7 @@ def test_readyz_and_grasp_wait_for_the_kernels(
         return real(hand)
 
     monkeypatch.setattr(state_mod, "warm_kernels", slow_warm)
+    monkeypatch.setattr(state_mod, "is_warm", lambda hand: False)  # as in a new process
     with serve(make_settings(seeded_url), warm=False) as client:
         status, body = _readyz(client)
         assert status == 503 and body["error"] == "warming_up"

@@ -19,7 +19,7 @@ from schemathesis import GenerationMode
 from schemathesis.checks import negative_data_rejection, positive_data_acceptance
 
 from service.api.app import create_app
-from tests.api.conftest import KERNEL_TIMEOUT, make_settings
+from tests.api.conftest import make_settings
 
 EXAMPLES = 20  # per operation and mode: ~15 operations x 2 modes x 20 calls
 SPEC = create_app(make_settings("sqlite://")).openapi()
@@ -42,14 +42,9 @@ CASES = [(m, p, GenerationMode.POSITIVE) for m, p in OPERATIONS] + [
 
 @pytest.fixture(scope="module")
 def api_schema(shared_client: TestClient) -> schemathesis.BaseSchema:
-    # Schemathesis runs the app's lifespan once more, which replaces the app's state with a
-    # new one: wait until that one's kernels are ready too.
-    before = shared_client.app.state.grasp
-    schema = schemathesis.openapi.from_asgi("/openapi.json", shared_client.app)
-    state = shared_client.app.state.grasp
-    assert state is not before, "schemathesis no longer runs the lifespan: drop this wait"
-    assert state.kernels_ready.wait(KERNEL_TIMEOUT)
-    return schema
+    # Schemathesis runs the app's lifespan once more, which replaces the app's state with a new
+    # one; its kernels are ready at once (this process has warmed them).
+    return schemathesis.openapi.from_asgi("/openapi.json", shared_client.app)
 
 
 @pytest.mark.parametrize(
