@@ -199,6 +199,7 @@ def run_build(
         try:
             summary = _build_and_publish(params, factory, version, beat, job_id, activate)
         except BaseException as exc:
+            beat.stop()  # before the job is ended here: no beat may take that for a cancel
             instead = _abandon(factory, job_id, version, exc)
             if instead is exc:
                 raise
@@ -290,6 +291,7 @@ def _build_and_publish(
     }
     check_publishable(stats, params.threshold)
     done = f"published table set {version}" + ("" if activate else " (not activated)")
+    beat.stop()  # the job ends below; a cancel from now on is refused by end_job, not signalled
     # Ready, pointer flip and job end in one transaction. The job ends first, and only if it
     # is still running: a cancel or the watchdog that came first wins and nothing is published.
     with factory.begin() as session:

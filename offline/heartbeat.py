@@ -45,6 +45,7 @@ class Heartbeat:
         self.ended_as: str | None = None  # the job's state when a beat found it ended
         self._report: tuple[float, str | None] = (0.0, None)
         self._stop = threading.Event()
+        self._interrupt_lock = threading.Lock()  # a stopped heartbeat never interrupts
         self._thread = threading.Thread(target=self._run, name=f"heartbeat-{job_id}", daemon=True)
         self._main = threading.main_thread().ident
         self._previous: Any = None
@@ -53,8 +54,8 @@ class Heartbeat:
         self._report = (min(max(progress, 0.0), 1.0), phase)  # one assignment: thread-safe
 
     def __enter__(self) -> Heartbeat:
+        self.beat()  # in the main thread: a job ended already raises here, nothing installed
         self._previous = signal.signal(signal.SIGTERM, self._on_sigterm)
-        self.beat()
         self._thread.start()
         return self
 
@@ -64,9 +65,16 @@ class Heartbeat:
         exc: BaseException | None,
         tb: TracebackType | None,
     ) -> None:
-        self._stop.set()
-        self._thread.join(timeout=10 * self.interval)
+        self.stop()
         signal.signal(signal.SIGTERM, self._previous)
+
+    def stop(self) -> None:
+        """Stop beating. The build calls it before it ends its own job, so that no beat takes
+        that end for one made elsewhere; after it returns no beat interrupts the build."""
+        with self._interrupt_lock:
+            self._stop.set()
+        if self._thread.is_alive() and threading.get_ident() != self._thread.ident:
+            self._thread.join(timeout=10 * self.interval)
 
     def _on_sigterm(self, signum: int, frame: FrameType | None) -> None:
         if self.ended_as is not None:
@@ -81,12 +89,15 @@ class Heartbeat:
                 state = repository.heartbeat(session, self.job_id, progress, phase)
         except JobNotFound:
             state = JobState.CANCELLED.value  # the job row is gone: nobody wants the result
-        if state in _ENDED_ELSEWHERE and self.ended_as is None:
+        if state not in _ENDED_ELSEWHERE or self.ended_as is not None:
+            return
+        if threading.get_ident() == self._main or self._main is None:
             self.ended_as = state
-            if threading.get_ident() != self._main and self._main is not None:
+            raise BuildCancelled(f"job {self.job_id} was {state} elsewhere")
+        with self._interrupt_lock:
+            if not self._stop.is_set():
+                self.ended_as = state
                 signal.pthread_kill(self._main, signal.SIGTERM)
-            else:
-                raise BuildCancelled(f"job {self.job_id} was {state} elsewhere")
 
     def _run(self) -> None:
         while not self._stop.wait(self.interval):

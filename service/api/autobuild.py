@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from datetime import datetime, timedelta
 from typing import Any
 
+from service.api.schemas import BuildBrief
 from service.settings import Settings
 from service.store.models import ACTIVE_JOB_STATES, BuildJob, JobState
 
@@ -37,14 +38,7 @@ class BuildOutlook:
 
 
 def job_brief(job: BuildJob) -> dict[str, Any]:
-    return {
-        "id": job.id,
-        "state": job.state,
-        "progress": job.progress,
-        "message": job.message,
-        "error": job.error,
-        "finished_at": job.finished_at,
-    }
+    return {name: getattr(job, name) for name in BuildBrief.model_fields}
 
 
 def retry_delay(settings: Settings, failures: int) -> float:

@@ -27,21 +27,7 @@ JobId = Annotated[str, Path(min_length=1, max_length=64)]
 
 
 def job_out(job: BuildJob) -> dict[str, Any]:
-    return {
-        "id": job.id,
-        "hand": job.hand,
-        "state": job.state,
-        "progress": job.progress,
-        "message": job.message,
-        "error": job.error,
-        "params": job.params,
-        "pid": job.pid,
-        "created_at": job.created_at,
-        "started_at": job.started_at,
-        "finished_at": job.finished_at,
-        "heartbeat_at": job.heartbeat_at,
-        "table_set_version": job.table_set_version,
-    }
+    return {name: getattr(job, name) for name in JobOut.model_fields}
 
 
 def _check_bounds(body: RebuildRequest) -> None:
