@@ -46,6 +46,7 @@ class Heartbeat:
         self._report: tuple[float, str | None] = (0.0, None)
         self._stop = threading.Event()
         self._interrupt_lock = threading.Lock()  # a stopped heartbeat never interrupts
+        self._interrupted = False  # a SIGTERM has been turned into BuildCancelled already
         self._thread = threading.Thread(target=self._run, name=f"heartbeat-{job_id}", daemon=True)
         self._main = threading.main_thread().ident
         self._previous: Any = None
@@ -77,6 +78,11 @@ class Heartbeat:
             self._thread.join(timeout=10 * self.interval)
 
     def _on_sigterm(self, signum: int, frame: FrameType | None) -> None:
+        # Once only: a second SIGTERM (the server's and the heartbeat's can both come) must not
+        # break off the clean-up the first one started, such as stopping the worker pool.
+        if self._interrupted:
+            return
+        self._interrupted = True
         if self.ended_as is not None:
             raise BuildCancelled(f"job {self.job_id} was {self.ended_as} elsewhere")
         raise BuildCancelled("stopped by SIGTERM")
@@ -95,7 +101,7 @@ class Heartbeat:
             self.ended_as = state
             raise BuildCancelled(f"job {self.job_id} was {state} elsewhere")
         with self._interrupt_lock:
-            if not self._stop.is_set():
+            if not self._stop.is_set() and not self._interrupted:
                 self.ended_as = state
                 signal.pthread_kill(self._main, signal.SIGTERM)
 

@@ -14,6 +14,10 @@ from service.core.quality import QualityParams
 from service.core.solver import Configurations, as_hand_arrays, check_sizes
 from service.core.structure import FloatArray, HandArrays
 
+# Objects per compiled call: a search takes a few ms, so a chunk returns to Python within
+# ~0.1 s, where a signal (a build's cancel) is handled; one call for thousands held it seconds.
+SEARCH_CHUNK = 32
+
 
 @dataclass(frozen=True)
 class SearchParams:
@@ -86,18 +90,22 @@ def optimal_configurations(
     out = np.empty((n, ik.ROW))
     evals = np.zeros(n, dtype=np.int64)
     final = np.zeros(n)
-    search_many(
-        h,
-        w,
-        np.where(use[:, None], start, 0.0),
-        use,
-        arrays,
-        (params or QualityParams()).as_array(),
-        float(s.first_step),
-        float(s.last_step),
-        int(s.max_evals),
-        out,
-        evals,
-        final,
-    )
+    start = np.where(use[:, None], start, 0.0)
+    decay = (params or QualityParams()).as_array()
+    for a in range(0, n, SEARCH_CHUNK):
+        b = min(a + SEARCH_CHUNK, n)
+        search_many(
+            h[a:b],
+            w[a:b],
+            start[a:b],
+            use[a:b],
+            arrays,
+            decay,
+            float(s.first_step),
+            float(s.last_step),
+            int(s.max_evals),
+            out[a:b],
+            evals[a:b],
+            final[a:b],
+        )
     return SearchResult(Configurations(h, w, out), evals, final)

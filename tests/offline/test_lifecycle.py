@@ -3,12 +3,14 @@ quickly and quietly when cancelled, and it leaves no process behind when killed.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from datetime import timedelta
 from pathlib import Path
 
@@ -234,14 +236,20 @@ def test_pool_workers_do_not_inherit_the_builds_signal_handlers() -> None:
 # --- the real builder as a process ---------------------------------------------------------
 
 
-def _builder(url: str, *args: str) -> subprocess.Popen[str]:
-    """``python -m offline build`` on the paper's 1 mm grid, two workers (a sweep of seconds)."""
+@pytest.fixture
+def builder(url: str) -> Iterator[subprocess.Popen[str]]:
+    """``python -m offline build`` on the paper's 1 mm grid, two workers (a sweep of seconds);
+    whatever a failing test leaves of it is killed."""
     env = {**os.environ, "GRASP_DATABASE_URL": url}
-    return subprocess.Popen(
-        [sys.executable, "-m", "offline", "build", "--workers", "2", *args],
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "offline", "build", "--workers", "2"],
         cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         start_new_session=True,
     )  # fmt: skip
+    yield proc
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
 
 
 def _children(pid: int) -> list[int]:
@@ -277,8 +285,10 @@ def _sweeping_workers(proc: subprocess.Popen[str]) -> list[int]:
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
-def test_sigterm_to_the_build_ends_it_cancelled_quietly_with_its_workers(url: str) -> None:
-    proc = _builder(url)
+def test_sigterm_to_the_build_ends_it_cancelled_quietly_with_its_workers(
+    url: str, builder: subprocess.Popen[str]
+) -> None:
+    proc = builder
     workers = _sweeping_workers(proc)
     os.killpg(proc.pid, signal.SIGTERM)  # what a server's cancel or stop sends
     _, err = proc.communicate(timeout=30)
@@ -296,8 +306,10 @@ def test_sigterm_to_the_build_ends_it_cancelled_quietly_with_its_workers(url: st
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
-def test_a_build_killed_with_sigkill_leaves_no_process_behind(url: str) -> None:
-    proc = _builder(url)
+def test_a_build_killed_with_sigkill_leaves_no_process_behind(
+    builder: subprocess.Popen[str],
+) -> None:
+    proc = builder
     workers = _sweeping_workers(proc)
     for worker in workers:  # frozen mid-task: they cannot finish and exit by themselves
         os.kill(worker, signal.SIGSTOP)
@@ -342,3 +354,19 @@ def test_cli_report_and_activate_refuse_with_a_sentence(
 def _end_job(url: str, job_id: str, reason: str) -> None:
     with _factory(url).begin() as session:
         repository.end_job(session, job_id, JobState.CANCELLED, error=reason)
+
+
+def test_a_second_sigterm_does_not_break_off_the_clean_up(url: str) -> None:
+    job_id = _queued_job(url)
+    with _factory(url).begin() as session:
+        repository.start_job(session, job_id, os.getpid())
+    cleaned_up = False
+    with heartbeat_mod.Heartbeat(_factory(url), job_id):
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5)  # interrupted by the handler
+        except BuildCancelled:
+            os.kill(os.getpid(), signal.SIGTERM)  # the server's and the heartbeat's both come
+            time.sleep(0.2)  # a clean-up step the second one must not interrupt
+            cleaned_up = True
+    assert cleaned_up
