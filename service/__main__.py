@@ -2,8 +2,9 @@
 
 On an empty store the first start migrates, starts the default build (``GRASP_BUILD_ON_START``)
 and answers 503 until its table set is active. With ``GRASP_WORKERS`` > 1 the store is
-migrated once here, before the workers start (they would race on it); each worker then asks
-for the default build, and job creation's lock lets exactly one of them start it.
+migrated and the kernels compiled (into numba's cache) once here, before the workers start;
+each worker then asks for the default build, and job creation's lock lets exactly one of them
+start it.
 """
 
 from __future__ import annotations
@@ -31,9 +32,13 @@ def main() -> None:
 
         uvicorn.run(create_app(settings), **common)  # type: ignore[arg-type]
         return
+    from service.core.warmup import warm_kernels
     from service.store import db
 
     db.upgrade_to_head(settings.database_url)
+    # Compiled into numba's cache once here, so that every worker loads its kernels in about
+    # a second, before it accepts requests, instead of compiling them side by side.
+    warm_kernels(settings.default_hand)
     logging.getLogger("service").info("starting workers", extra={"workers": settings.workers})
     uvicorn.run(
         "service.api.app:app_from_environment",

@@ -44,6 +44,10 @@ class Settings(BaseSettings):
     cancel_grace_seconds: float = Field(default=10.0, gt=0)
     # A queued or running job without a heartbeat for this long is failed (its process died).
     job_stale_seconds: float = Field(default=60.0, gt=0)
+    # At start the server waits this long for its kernels before it accepts requests: loading
+    # them from the cache takes about a second, so a worker never answers 503 warming_up then;
+    # compiling them (a CPU the cache was not built for, ~30 s) goes on after, in the background.
+    kernel_wait_seconds: float = Field(default=10.0, ge=0)
     # While the default hand has no table set and its build failed, it is started again after
     # BUILD_RETRY_SECONDS, doubling per consecutive failure up to BUILD_RETRY_MAX_SECONDS, at
     # most BUILD_RETRY_LIMIT times (0: never); about 20 minutes of retries by default.

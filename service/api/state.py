@@ -61,6 +61,7 @@ class AppState:
             state._warm()
         else:  # not joined at stop: a compile cannot be interrupted, and a stop must be quick
             threading.Thread(target=state._warm, name="kernel-warmup", daemon=True).start()
+            state.kernels_ready.wait(settings.kernel_wait_seconds)
         state._poller = threading.Thread(target=state._poll, name="table-poller", daemon=True)
         state._poller.start()
         log.info(

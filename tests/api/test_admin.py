@@ -240,7 +240,7 @@ def test_first_start_builds_and_answers_503_until_ready(
     empty_url: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.setenv("FAKE_BUILD_MODE", "succeed")
-    monkeypatch.setenv("FAKE_BUILD_SECONDS", "1.0")
+    monkeypatch.setenv("FAKE_BUILD_SECONDS", "5.0")  # long enough for the 503s below
     with serve(make_settings(empty_url, build_on_start=True, **_mini_defaults())) as client:
         r = client.get("/readyz")
         assert r.status_code == 503

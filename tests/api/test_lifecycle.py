@@ -42,7 +42,8 @@ def test_a_failed_first_build_is_retried_and_readyz_says_why(
         assert status == 503 and body["error"] == "no_table"
         assert "exited with code 3" in body["build"]["error"]
         assert "exited with code 3" in body["message"] and "retried in" in body["message"]
-        assert body["retry_in_seconds"] is not None and body["retry_in_seconds"] <= 1.0
+        failures = client.app.state.grasp.outlook.failures  # more than 1 if the kernels were slow
+        assert 0.0 <= body["retry_in_seconds"] <= retry_delay(settings, failures)
         first = body["build"]["id"]
         # The next attempt succeeds: ready with no one calling POST /admin/rebuild.
         monkeypatch.setenv("FAKE_BUILD_MODE", "succeed")
@@ -50,8 +51,8 @@ def test_a_failed_first_build_is_retried_and_readyz_says_why(
         assert served_version(client) == 1
     with db.make_session_factory(db.make_engine(empty_url))() as session:
         jobs = repository.recent_jobs(session, HAND, 10)
-    assert [j.state for j in jobs][-1] == "failed" and jobs[-1].id == first
-    assert jobs[0].state == "succeeded"
+    assert [j.state for j in jobs] == ["succeeded"] + ["failed"] * (len(jobs) - 1)
+    assert first in {j.id for j in jobs[1:]}
 
 
 def test_retries_stop_at_the_limit(empty_url: str, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -140,7 +141,7 @@ def test_readyz_and_grasp_wait_for_the_kernels(
 
     monkeypatch.setattr(state_mod, "warm_kernels", slow_warm)
     monkeypatch.setattr(state_mod, "is_warm", lambda hand: False)  # as in a new process
-    with serve(make_settings(seeded_url), warm=False) as client:
+    with serve(make_settings(seeded_url, kernel_wait_seconds=0), warm=False) as client:
         status, body = _readyz(client)
         assert status == 503 and body["error"] == "warming_up"
         assert "compiled kernels" in body["message"]
