@@ -176,6 +176,7 @@ def run_build(
     db.upgrade_to_head(database_url)
     factory = db.make_session_factory(db.make_engine(database_url))
     model = load_hand(params.hand)
+    model_json = model.to_json()
     with factory.begin() as session:
         if job_id is None:
             job_id = repository.create_job(session, params.hand, params.as_dict()).id
@@ -184,7 +185,7 @@ def run_build(
         raise BuildCancelled(f"job {job_id} is {state}; the build does not start")
     with Heartbeat(factory, job_id) as beat:
         with factory.begin() as session:
-            if repository.upsert_hand(session, model.name, model.to_json()):
+            if repository.upsert_hand(session, model.name, model_json):
                 log.info("hand model registered", extra={"hand": model.name})
             version = repository.create_table_set(
                 session,
@@ -193,7 +194,7 @@ def run_build(
                 params.grid.heights,
                 params.grid.widths,
                 job_id=job_id,
-                hand_model=model.to_json(),
+                hand_model=model_json,
             )
             repository.update_job(session, job_id, table_set_version=version)
         try:
@@ -240,7 +241,7 @@ def _build_and_publish(
 ) -> dict[str, Any]:
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    beat(0.0, "loading the compiled kernels (compiling them takes about a minute the first time)")
+    beat(0.0, "loading the compiled kernels (compiling them takes about half a minute at first)")
     timings["kernels_s"] = warm_kernels(params.hand)
     beat(0.0, "sweeping the grid")
     sw = sweep(

@@ -19,9 +19,6 @@ from service.api.schemas import BuildBrief
 from service.settings import Settings
 from service.store.models import ACTIVE_JOB_STATES, BuildJob, JobState
 
-# How many recent jobs the schedule reads: enough to count the retries of any sane limit.
-HISTORY = 64
-
 
 @dataclass(frozen=True)
 class BuildOutlook:
@@ -39,6 +36,11 @@ class BuildOutlook:
 
 def job_brief(job: BuildJob) -> dict[str, Any]:
     return {name: getattr(job, name) for name in BuildBrief.model_fields}
+
+
+def history(settings: Settings) -> int:
+    """How many recent jobs the schedule reads: enough to tell the limit was passed."""
+    return settings.build_retry_limit + 2
 
 
 def retry_delay(settings: Settings, failures: int) -> float:

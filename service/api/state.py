@@ -84,8 +84,13 @@ class AppState:
         log.info("no active table set: started the default build", extra={"job": job.id})
 
     def _read_outlook(self) -> None:
+        """The default hand's build, read while it has no table set (nothing needs it after)."""
+        if self.tables.get(self.settings.default_hand) is not None:
+            return
         with self.factory() as session:
-            jobs = repository.recent_jobs(session, self.settings.default_hand, autobuild.HISTORY)
+            jobs = repository.recent_jobs(
+                session, self.settings.default_hand, autobuild.history(self.settings)
+            )
             self.outlook = autobuild.outlook(self.settings, jobs)
 
     def _retry_default_build(self) -> None:
@@ -124,8 +129,8 @@ class AppState:
         raise ApiError(
             503,
             "warming_up",
-            "the server is loading its compiled kernels (compiling them takes about a minute on "
-            "a CPU it has not run on before); retry shortly",
+            "the server is loading its compiled kernels (compiling them takes about half a "
+            "minute on a CPU it has not run on before); retry shortly",
             headers={"Retry-After": "5"},
         )
 

@@ -154,7 +154,8 @@ def test_readyz_and_grasp_wait_for_the_kernels(
         wait_for(lambda: _readyz(client)[0] == 200)
         assert served_version(client) == 1
         metrics = client.get("/metrics").text
-        assert "grasp_kernel_warmup_seconds" in metrics
+        (line,) = [m for m in metrics.splitlines() if m.startswith("grasp_kernel_warmup_seconds")]
+        assert float(line.split()[1]) > 0.0
 
 
 # --- the hand model a set was built with ---------------------------------------------------
