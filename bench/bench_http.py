@@ -107,6 +107,12 @@ def start(cmd: list[str], env: dict[str, str], port: int) -> subprocess.Popen[by
     raise RuntimeError(f"{cmd} did not listen on {port}")
 
 
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process (all its threads) so far."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def rss_mb(pid: int) -> float:
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
         if line.startswith("VmRSS:"):
@@ -240,12 +246,16 @@ def main() -> None:
             sizes = feasible_sizes(ours_port, 64)
             bodies = [request("/grasp", json.dumps(s).encode()) for s in sizes]
             servers = {"grasp": ours_port, "trivial": trivial_port}
+            pids = {"grasp": ours.pid, "trivial": trivial.pid}
             for port in servers.values():  # warm-up: JIT caches, allocator, connections
                 drive(port, bodies, 2000, args.connections)
             results: dict[str, list[dict[str, Any]]] = {name: [] for name in servers}
             for _ in range(args.rounds):
                 for name, port in servers.items():
-                    results[name].append(drive(port, bodies, args.requests, args.connections))
+                    cpu = cpu_seconds(pids[name])
+                    run = drive(port, bodies, args.requests, args.connections)
+                    run["cpu_us"] = (cpu_seconds(pids[name]) - cpu) / args.requests * 1e6
+                    results[name].append(run)
             batch = batch_rate(ours_port, sizes, args.batch_items, repeat=5)
             memory = {"grasp": rss_mb(ours.pid), "trivial": rss_mb(trivial.pid)}
         finally:
@@ -268,9 +278,10 @@ def main() -> None:
         summary[name] = rps
         each = ", ".join(f"{r['rps']:.0f}" for r in runs)
         p50, p99 = lat[len(lat) // 2] * 1e3, lat[int(len(lat) * 0.99)] * 1e3
+        cpu = statistics.median(r["cpu_us"] for r in runs)
         print(
             f"  {name:>8}: {rps:8.0f} req/s (rounds {each})  p50 {p50:.2f} ms  p99 {p99:.2f} ms"
-            f"  statuses {statuses}  RSS {memory[name]:.0f} MB"
+            f"  server CPU {cpu:.0f} us/request  statuses {statuses}  RSS {memory[name]:.0f} MB"
         )
     print(
         f"  ratio POST /grasp / trivial: {summary['grasp'] / summary['trivial']:.1%} "

@@ -21,6 +21,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from offline.grid import GridSpec
 from offline.heartbeat import BuildCancelled, Heartbeat
 from offline.partition import PartitionResult, partition
+from offline.progress import ProgressLog
 from offline.sweep import SweepResult, sweep
 from offline.validate import grid_stats, off_grid_stats
 from service.core import ik
@@ -183,7 +184,7 @@ def run_build(
         state = repository.start_job(session, job_id, os.getpid())
     if state != JobState.RUNNING:
         raise BuildCancelled(f"job {job_id} is {state}; the build does not start")
-    with Heartbeat(factory, job_id) as beat:
+    with Heartbeat(factory, job_id, progress_log=ProgressLog(job_id)) as beat:
         with factory.begin() as session:
             if repository.upsert_hand(session, model.name, model_json):
                 log.info("hand model registered", extra={"hand": model.name})
@@ -250,7 +251,7 @@ def _build_and_publish(
         params.quality,
         params.search,
         workers=params.workers,
-        progress=lambda fraction, phase: beat(SWEEP_SHARE * fraction, phase),
+        progress=lambda fraction, phase: beat(SWEEP_SHARE * fraction, phase, milestone=False),
         height_margin=params.height_margin,
         limit_margin=params.limit_margin,
     )
@@ -301,8 +302,21 @@ def _build_and_publish(
         repository.finish_table_set(session, version, stats, timings, domain, description)
         if activate:
             repository.activate(session, params.hand, version)
-    log.info(done, extra={"version": version, "activated": activate, "stats": stats})
-    return {"version": version, "stats": stats, "timings": timings, "activated": activate}
+    summary = {"version": version, "stats": stats, "timings": timings, "activated": activate}
+    log.info(f"{done}: {summary_text(summary)}", extra={"job": job_id, **summary})
+    return summary
+
+
+def summary_text(summary: dict[str, Any]) -> str:
+    """A build's summary in a few words, for its log line."""
+    stats = summary["stats"]
+    off_grid = stats.get("q_ratio_off_grid", {})
+    return (
+        f"{stats['q_ratio_grid'].get('n', 0)} feasible samples, {stats['n_regions']} regions, "
+        f"max fit error {stats['max_fit_error']:.2g} m, "
+        f"off-grid median Q ratio {off_grid.get('median', float('nan')):.3f}, "
+        f"{summary['timings']['total_s']:.1f} s"
+    )
 
 
 def region_fit(row: dict[str, Any]) -> RegionFit:

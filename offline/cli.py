@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 from service.core.answer import grasp_answers
 from service.core.hand_model import available_hands, load_hand
@@ -23,7 +24,8 @@ def _positive(text: str) -> float:
 def _cmd_solve(args: argparse.Namespace) -> int:
     model = load_hand(args.hand)
     result = optimal_configurations(model, [args.height], [args.width], QualityParams())
-    answer = grasp_answers(model, result.configurations, method="optimal")[0]
+    # A plain dict: the CLI adds "search", which the /grasp answer's schema does not have.
+    answer: dict[str, Any] = dict(grasp_answers(model, result.configurations, method="optimal")[0])
     answer["search"] = {
         "evaluations": int(result.evaluations[0]),
         "final_step": float(result.final_step[0]),

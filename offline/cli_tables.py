@@ -10,8 +10,11 @@ import sys
 from offline.grid import GridSpec
 from service.core.hand_model import available_hands, load_hand
 from service.core.quality import QualityParams
+from service.logs import configure_logging
 from service.store import db, repository
 from service.store.errors import StoreError
+
+log = logging.getLogger("offline.build")
 
 
 def _url(args: argparse.Namespace) -> str:
@@ -19,9 +22,19 @@ def _url(args: argparse.Namespace) -> str:
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
+    """Build, logging as the server does (its stderr is the server's log when the server
+    started it): every outcome is one record, an expected one without a traceback."""
+    configure_logging()  # GRASP_LOG_FORMAT and GRASP_LOG_LEVEL, inherited from the server
+    try:
+        return _build(args)
+    except Exception:  # a bug: one record with its traceback, not a raw dump in the log
+        log.exception("build failed")
+        return 1
+
+
+def _build(args: argparse.Namespace) -> int:
     from offline.build import BuildCancelled, BuildParams, BuildRejected, run_build
 
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
     grid = GridSpec(
         args.height_min,
         args.height_max,
@@ -44,16 +57,24 @@ def _cmd_build(args: argparse.Namespace) -> int:
     try:
         _version, summary = run_build(params, _url(args), args.job_id, activate=args.activate)
     except BuildCancelled as exc:
-        print(f"build cancelled: {exc}", file=sys.stderr)
+        log.warning("build cancelled", extra={**_job(args), "reason": str(exc)})
+        return 4
+    except KeyboardInterrupt:  # Ctrl-C: run_build has ended the job cancelled
+        log.warning("build cancelled", extra={**_job(args), "reason": "interrupted"})
         return 4
     except BuildRejected as exc:
-        print(f"build rejected, nothing published: {exc}", file=sys.stderr)
+        log.error("build rejected, nothing published", extra={**_job(args), "reason": str(exc)})
         return 5
     except StoreError as exc:
-        print(f"build refused: {exc}", file=sys.stderr)
+        log.error("build refused", extra={**_job(args), "reason": str(exc)})
         return 2
-    print(json.dumps(summary, indent=2))
+    if args.json:  # one line: whatever reads stdout (the server's log) gets no multi-line dump
+        print(json.dumps(summary, default=str))
     return 0
+
+
+def _job(args: argparse.Namespace) -> dict[str, str]:
+    return {} if args.job_id is None else {"job": args.job_id}
 
 
 def _cmd_tables(args: argparse.Namespace) -> int:
@@ -119,6 +140,9 @@ def add_table_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore
     build.add_argument("--height-decay", type=float, default=QualityParams.height_decay)
     build.add_argument("--off-grid-samples", type=int, default=200)
     build.add_argument("--job-id", help="an existing queued job row to report into")
+    build.add_argument(
+        "--json", action="store_true", help="print the summary as one JSON line on stdout"
+    )
     build.add_argument(
         "--no-activate",
         dest="activate",

@@ -6,7 +6,8 @@ minute or more on a cold cache, a gap-filling pass can take seconds). The thread
 ``HEARTBEAT_SECONDS`` with the phase and progress the build last set; "alive" then means "the
 process runs", never "it finished a step". When a beat finds the job ended elsewhere (cancelled
 through the API, failed by the watchdog) the thread interrupts the build: SIGTERM to the main
-thread, whose handler raises :class:`BuildCancelled`.
+thread, whose handler raises :class:`BuildCancelled`. With a :class:`ProgressLog` the
+progress also goes to the log, and the beats keep repeating it there through a long step.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from typing import Any
 
 from sqlalchemy.orm import Session, sessionmaker
 
+from offline.progress import ProgressLog
 from service.store import repository
 from service.store.errors import JobNotFound
 from service.store.models import JobState
@@ -34,14 +36,20 @@ class BuildCancelled(Exception):
 
 class Heartbeat:
     """``with Heartbeat(factory, job_id) as beat:`` runs the build; ``beat(progress, phase)``
-    sets what the next beats report. Inside, SIGTERM raises :class:`BuildCancelled`."""
+    sets what the next beats report (``milestone=False`` for a step within a phase, which the
+    progress log may skip). Inside, SIGTERM raises :class:`BuildCancelled`."""
 
     def __init__(
-        self, factory: sessionmaker[Session], job_id: str, interval: float | None = None
+        self,
+        factory: sessionmaker[Session],
+        job_id: str,
+        interval: float | None = None,
+        progress_log: ProgressLog | None = None,
     ) -> None:
         self.factory = factory
         self.job_id = job_id
         self.interval = HEARTBEAT_SECONDS if interval is None else interval
+        self.progress_log = progress_log
         self.ended_as: str | None = None  # the job's state when a beat found it ended
         self._report: tuple[float, str | None] = (0.0, None)
         self._stop = threading.Event()
@@ -51,8 +59,12 @@ class Heartbeat:
         self._main = threading.main_thread().ident
         self._previous: Any = None
 
-    def __call__(self, progress: float, phase: str | None = None) -> None:
+    def __call__(
+        self, progress: float, phase: str | None = None, *, milestone: bool = True
+    ) -> None:
         self._report = (min(max(progress, 0.0), 1.0), phase)  # one assignment: thread-safe
+        if self.progress_log is not None:
+            self.progress_log(self._report[0], phase, milestone=milestone)
 
     def __enter__(self) -> Heartbeat:
         self.beat()  # in the main thread: a job ended already raises here, nothing installed
@@ -113,3 +125,5 @@ class Heartbeat:
                 log.warning("heartbeat failed", extra={"job": self.job_id, "error": str(exc)})
             if self.ended_as is not None:
                 return
+            if self.progress_log is not None:
+                self.progress_log.tick()

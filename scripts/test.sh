@@ -8,6 +8,10 @@ if [ "${GRASP_TEST_POSTGRES:-0}" = "1" ] && [ -z "${GRASP_TEST_POSTGRES_URL:-}" 
   GRASP_TEST_POSTGRES_URL=$(scripts/postgres-test-server.sh)
   export GRASP_TEST_POSTGRES_URL
 fi
+# Browser tests of /docs and /redoc use Chromium (installed here as root); they skip without it.
+if [ -z "${GRASP_TEST_CHROMIUM:-}" ] && GRASP_TEST_CHROMIUM=$(scripts/ensure-chromium.sh); then
+  export GRASP_TEST_CHROMIUM
+fi
 .venv/bin/ruff check .
 .venv/bin/ruff format --check .
 .venv/bin/mypy service offline

@@ -13,17 +13,17 @@ import logging
 
 import uvicorn
 
-from service.api.logs import configure_logging
+from service.logs import configure_logging
 from service.settings import get_settings
 
 
 def main() -> None:
     settings = get_settings()
-    configure_logging(settings.log_level)
+    configure_logging(settings.log_level, settings.log_format)
     common = {
         "host": settings.host,
         "port": settings.port,
-        "log_config": None,  # keep the JSON logging configured above
+        "log_config": None,  # keep the logging configured above
         "access_log": False,  # the app logs requests itself when GRASP_ACCESS_LOG is set
         "log_level": settings.log_level,
     }

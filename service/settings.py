@@ -30,7 +30,9 @@ class Settings(BaseSettings):
     port: int = Field(default=8000, ge=0, le=65535)
     workers: int = Field(default=1, ge=1)
     log_level: Literal["critical", "error", "warning", "info", "debug"] = "info"
-    # One JSON log line per request: off by default, it costs ~10% of a table query's time.
+    # json: one JSON object per line (for log collectors); plain: one readable line per record.
+    log_format: Literal["json", "plain"] = "json"
+    # One log line per request: off by default, it costs ~10% of a table query's time.
     access_log: bool = False
 
     default_hand: str = "allegro_right"
@@ -55,9 +57,10 @@ class Settings(BaseSettings):
     build_retry_max_seconds: float = Field(default=300.0, gt=0)
     build_retry_limit: int = Field(default=8, ge=0)
 
-    # POST /grasp by the table answered before FastAPI's routing (service.api.fastlane).
-    fast_lane: bool = True
     batch_limit: int = Field(default=10_000, ge=1)  # items per POST /grasp/batch
+    # Batches and optimal searches run on at most this many threads at once (None: one per
+    # CPU); their compiled kernels release the GIL, so table queries are answered meanwhile.
+    heavy_threads: int | None = Field(default=None, ge=1)
     # Rows per page of GET /tables/{version}/samples.
     samples_page_limit: int = Field(default=1000, ge=1)
     # How often the server checks the store for a newly activated table set.

@@ -2,7 +2,7 @@
 
 The lifespan migrates the store and loads the active table sets before the first request (see
 :mod:`service.api.state`); ``uvicorn --factory service.api.app:app_from_environment`` (what
-``python -m service`` runs with several workers) also sets up JSON logging.
+``python -m service`` runs with several workers) also sets up logging (``GRASP_LOG_FORMAT``).
 """
 
 from __future__ import annotations
@@ -14,10 +14,12 @@ from fastapi import FastAPI
 from fastapi.concurrency import run_in_threadpool
 
 from service.api import errors
-from service.api.fastlane import GraspFastLane
+from service.api.docs import install_docs
+from service.api.examples import install_openapi
 from service.api.logs import configure_logging
 from service.api.metrics import Metrics, MetricsMiddleware
 from service.api.routers import admin, grasp, hands, ops, tables
+from service.api.schemas import GraspBatchRequest, GraspRequest
 from service.api.state import AppState
 from service.settings import Settings, get_settings
 
@@ -52,20 +54,21 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         version="0.1.0",
         description=DESCRIPTION,
         lifespan=lifespan,
-        responses=errors.error_responses(400, 422, 500),
+        responses=errors.error_responses(500),  # every route; each lists its own others
+        docs_url=None,
+        redoc_url=None,
     )
     errors.install_handlers(app)
-    if settings.fast_lane:
-        app.add_middleware(GraspFastLane)
-    # Added last, so outermost: it times and counts the fast lane's answers too.
+    install_docs(app)
     app.add_middleware(MetricsMiddleware, metrics=metrics, log_requests=settings.access_log)
     for module in (grasp, hands, tables, admin, ops):
         app.include_router(module.router)
+    install_openapi(app, [GraspRequest, GraspBatchRequest])
     return app
 
 
 def app_from_environment() -> FastAPI:
-    """Factory for ``uvicorn --factory``: settings from the environment, JSON logs."""
+    """Factory for ``uvicorn --factory``: settings and log format from the environment."""
     settings = get_settings()
-    configure_logging(settings.log_level)
+    configure_logging(settings.log_level, settings.log_format)
     return create_app(settings)

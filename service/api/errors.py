@@ -33,18 +33,40 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, Literal, TypeVar
 
 import pydantic_core
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
-from pydantic import BaseModel
+from pydantic import BaseModel, Field, ValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.responses import Response
 
 from service.store import errors as store_errors
 
 log = logging.getLogger("service.api")
+
+
+ErrorCode = Literal[
+    "invalid_json",
+    "invalid_body",
+    "missing",
+    "invalid_value",
+    "out_of_range",
+    "unknown_hand",
+    "ungraspable",
+    "unauthorized",
+    "admin_disabled",
+    "not_found",
+    "method_not_allowed",
+    "build_running",
+    "conflict",
+    "too_many_items",
+    "no_table",
+    "warming_up",
+    "internal_error",
+    "http_error",
+]
 
 
 class ErrorDetail(BaseModel):
@@ -55,10 +77,12 @@ class ErrorDetail(BaseModel):
 class ErrorBody(BaseModel):
     """The body of every error response."""
 
-    error: str
-    message: str
-    field: str | None = None
-    details: list[ErrorDetail] | None = None
+    error: ErrorCode = Field(description="what went wrong, one of a fixed set of codes")
+    message: str = Field(description="a sentence naming the field and the reason")
+    field: str | None = Field(None, description="the request field at fault, dotted")
+    details: list[ErrorDetail] | None = Field(
+        None, description="every problem, when validation found more than one"
+    )
 
 
 class ApiError(Exception):
@@ -67,10 +91,11 @@ class ApiError(Exception):
     def __init__(
         self,
         status: int,
-        code: str,
+        code: ErrorCode,
         message: str,
         field: str | None = None,
         headers: Mapping[str, str] | None = None,
+        details: list[dict[str, Any]] | None = None,
     ) -> None:
         super().__init__(message)
         self.status = status
@@ -78,14 +103,24 @@ class ApiError(Exception):
         self.message = message
         self.field = field
         self.headers = dict(headers or {})
+        self.details = details
 
     def body(self) -> dict[str, Any]:
-        return {"error": self.code, "message": self.message, "field": self.field}
+        body: dict[str, Any] = {"error": self.code, "message": self.message, "field": self.field}
+        if self.details is not None:
+            body["details"] = self.details
+        return body
+
+    def response(self) -> Response:
+        return error_response(
+            self.status, self.code, self.message, self.field,
+            details=self.details, headers=self.headers,
+        )  # fmt: skip
 
 
 def error_response(
     status: int,
-    code: str,
+    code: ErrorCode,
     message: str,
     field: str | None = None,
     *,
@@ -157,12 +192,12 @@ def _sentence(error: Mapping[str, Any], name: str | None, whole: str = "the body
     ctx = error.get("ctx") or {}
     if kind == "missing":
         return f"{what} is required"
+    if kind in ("finite_number", "float_type") and type(value) is int:
+        digits = len(str(abs(value)))
+        return f"{what} must be a number in float range, got an integer of {digits} digits"
     if kind == "finite_number":
         return f"{what} must be a finite number, got {_describe(value)}"
     if kind == "float_type":
-        if isinstance(value, int) and not isinstance(value, bool):
-            digits = len(str(value))
-            return f"{what} must be a number in float range, got an integer of {digits} digits"
         return f"{what} must be a number, got {_describe(value)}"
     if kind == "greater_than":
         return f"{what} must be > {ctx.get('gt')}, got {_describe(value)}"
@@ -184,46 +219,72 @@ def _sentence(error: Mapping[str, Any], name: str | None, whole: str = "the body
     return f"{what}: {msg[:1].lower()}{msg[1:]}"
 
 
-def validation_error(errors: Sequence[Mapping[str, Any]]) -> Response:
+NOT_JSON = "the body must be JSON sent as Content-Type: application/json"
+
+
+def validation_failure(errors: Sequence[Mapping[str, Any]]) -> ApiError:
     """The first problem as the error (with all problems in ``details``)."""
     first = errors[0]
     if first.get("type") == "json_invalid":
         reason = (first.get("ctx") or {}).get("error", "malformed JSON")
-        return error_response(400, "invalid_json", f"the body is not valid JSON: {reason}")
+        return ApiError(400, "invalid_json", f"the body is not valid JSON: {reason}")
     if isinstance(first.get("input"), bytes | bytearray):
-        return error_response(
-            400, "invalid_json", "the body must be JSON sent as Content-Type: application/json"
-        )
+        return ApiError(400, "invalid_json", NOT_JSON)
     items: list[dict[str, Any]] = []
     for error in errors:
         where = field_name(error.get("loc", ()))
         items.append({"field": where, "message": _sentence(error, where)})
     name: str | None = items[0]["field"]
-    kind = first.get("type", "")
-    if name is None:
-        code = "invalid_body"
-    elif kind == "missing":
-        code = "missing"
-    else:
-        code = "invalid_value"
+    code = _code(name, first)
     message: str = items[0]["message"]
     if len(items) > 1:
         message += f" (and {len(items) - 1} more problem{'s' if len(items) > 2 else ''})"
-    return error_response(422, code, message, name, details=items if len(items) > 1 else None)
+    return ApiError(422, code, message, name, details=items if len(items) > 1 else None)
 
 
-def item_error(errors: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
-    """A batch item's validation problems as an error body."""
+def validation_error(errors: Sequence[Mapping[str, Any]]) -> Response:
+    return validation_failure(errors).response()
+
+
+def _code(name: str | None, first: Mapping[str, Any]) -> ErrorCode:
+    if name is None:
+        return "invalid_body"
+    return "missing" if first.get("type") == "missing" else "invalid_value"
+
+
+def item_error(errors: Sequence[Mapping[str, Any]]) -> ApiError:
+    """A batch item's first validation problem."""
     first = errors[0]
     name = field_name(first.get("loc", ()))
-    code = (
-        "invalid_body"
-        if name is None
-        else "missing"
-        if first["type"] == "missing"
-        else ("invalid_value")
+    return ApiError(422, _code(name, first), _sentence(first, name, "the item"), name)
+
+
+# --- bodies read by the route itself ---------------------------------------------------------
+
+Body = TypeVar("Body", bound=BaseModel)
+
+
+def _is_json(content_type: str | None) -> bool:
+    """As FastAPI decides: no Content-Type, ``application/json`` or ``application/*+json``."""
+    if content_type is None:
+        return True
+    kind = content_type.split(";", 1)[0].strip().lower()
+    return kind == "application/json" or (
+        kind.startswith("application/") and kind.endswith("+json")
     )
-    return {"error": code, "message": _sentence(first, name, "the item"), "field": name}
+
+
+def parse_json_body(model: type[Body], body: bytes, content_type: str | None) -> Body:
+    """``body`` validated by ``model`` with pydantic's JSON parser, errors as FastAPI's
+    handlers would answer them (an empty body is a missing one)."""
+    if not _is_json(content_type):
+        raise ApiError(400, "invalid_json", NOT_JSON)
+    if not body.strip():
+        raise ApiError(422, "missing", "the body is required: a JSON object")
+    try:
+        return model.model_validate_json(body)
+    except ValidationError as exc:
+        raise validation_failure(exc.errors()) from None
 
 
 # --- handlers --------------------------------------------------------------------------------
@@ -242,7 +303,7 @@ def install_handlers(app: FastAPI) -> None:
 
     async def on_api_error(request: Request, exc: Exception) -> Response:
         assert isinstance(exc, ApiError)
-        return error_response(exc.status, exc.code, exc.message, exc.field, headers=exc.headers)
+        return exc.response()
 
     async def on_store_error(request: Request, exc: Exception) -> Response:
         assert isinstance(exc, store_errors.StoreError)
@@ -255,6 +316,7 @@ def install_handlers(app: FastAPI) -> None:
     async def on_http(request: Request, exc: Exception) -> Response:
         assert isinstance(exc, StarletteHTTPException)
         status = exc.status_code
+        code: ErrorCode
         if status == 404:
             code, message = "not_found", f"no route {request.url.path}"
         elif status == 400:  # FastAPI's answer to a body it cannot even decode

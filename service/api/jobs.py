@@ -30,6 +30,7 @@ from typing import Any
 from sqlalchemy.orm import Session, sessionmaker
 
 from service.api.metrics import Metrics
+from service.logs import FORMAT_ENV, LEVEL_ENV
 from service.settings import Settings
 from service.store import repository
 from service.store.db import DATABASE_URL_ENV
@@ -89,7 +90,14 @@ class BuildRunner:
         return cmd
 
     def environment(self) -> dict[str, str]:
-        return {**os.environ, DATABASE_URL_ENV: self._settings.database_url}
+        """The server's environment, with the store and the log settings it runs with (they
+        may have been given in code): the builder's stderr is the server's log."""
+        return {
+            **os.environ,
+            DATABASE_URL_ENV: self._settings.database_url,
+            FORMAT_ENV: self._settings.log_format,
+            LEVEL_ENV: self._settings.log_level,
+        }
 
     def start(
         self, hand: str, overrides: dict[str, Any] | None = None, *, activate: bool = True
@@ -112,7 +120,7 @@ class BuildRunner:
                 job = self._finish(
                     job.id, JobState.FAILED, f"cannot start the builder {cmd[0]!r}: {exc}"
                 )
-                self._metrics.build_jobs.labels(job.state).inc()
+                self._metrics.build_ended(job.state, job.started_at, job.finished_at)
                 return job
             self._procs[job.id] = proc
             with self._factory.begin() as session:
@@ -179,7 +187,7 @@ class BuildRunner:
                 continue
             self._procs.pop(job_id, None)
             job = self._finish(job_id, JobState.FAILED, _exit_text(code))
-            self._metrics.build_jobs.labels(job.state).inc()
+            self._metrics.build_ended(job.state, job.started_at, job.finished_at)
             log.info("build process ended", extra={"job": job_id, "code": code, "state": job.state})
         stale = timedelta(seconds=self._settings.job_stale_seconds)
         with self._factory.begin() as session:
@@ -195,9 +203,11 @@ class BuildRunner:
         builder gets SIGTERM, and SIGKILL after ``SHUTDOWN_GRACE``. A stopping server leaves no
         build running, and a container's stop timeout (10 s by default) is not exceeded."""
         procs = dict(self._procs)
+        stopped = []
         for job_id in procs:
-            with contextlib.suppress(ValueError):
+            with contextlib.suppress(ValueError):  # it ended by itself meanwhile
                 self.cancel(job_id, "cancelled: the server stopped")
+                stopped.append(job_id)
         deadline = time.monotonic() + SHUTDOWN_GRACE
         for proc in procs.values():
             try:
@@ -206,7 +216,7 @@ class BuildRunner:
                 self._signal(proc, signal.SIGKILL)
                 proc.wait()
         self.reap()
-        for job_id in procs:
+        for job_id in stopped:
             log.info("build stopped with the server", extra={"job": job_id})
 
 

@@ -10,12 +10,19 @@ from __future__ import annotations
 
 import logging
 import time
+from datetime import datetime
 from typing import Any
 
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 access_log = logging.getLogger("service.access")
+
+# Set in the ASGI scope by the grasp routes: the method that answered ("table", "optimal",
+# "batch"), for the per-method latency histogram.
+QUERY_METHOD = "grasp.method"
+
+BUILD_BUCKETS = (1.0, 2.0, 5.0, 10.0, 20.0, 30.0, 60.0, 120.0, 300.0, 600.0, 1800.0, 3600.0)
 
 # 50 µs .. 10 s: a table query is ~0.1 ms, an optimal search ~5 ms, a full batch ~1 s.
 LATENCY_BUCKETS = (
@@ -40,6 +47,13 @@ class Metrics:
             buckets=LATENCY_BUCKETS,
             registry=self.registry,
         )
+        self.query_latency = Histogram(
+            "grasp_query_duration_seconds",
+            "Latency of grasp requests by route template and method (table, optimal, batch)",
+            ["route", "method"],
+            buckets=LATENCY_BUCKETS,
+            registry=self.registry,
+        )
         self.active_version = Gauge(
             "grasp_active_table_version",
             "Version of the table set served for each hand",
@@ -58,6 +72,13 @@ class Metrics:
             ["state"],
             registry=self.registry,
         )
+        self.build_duration = Histogram(
+            "grasp_build_duration_seconds",
+            "Wall time of the build jobs this server started, from start to end, by end state",
+            ["state"],
+            buckets=BUILD_BUCKETS,
+            registry=self.registry,
+        )
         self.kernel_warmup_seconds = Gauge(
             "grasp_kernel_warmup_seconds",
             "Seconds spent compiling or loading the request path's kernels at start-up",
@@ -69,6 +90,19 @@ class Metrics:
             registry=self.registry,
         )
         self._children: dict[tuple[str, str, int], tuple[Any, Any]] = {}
+        self._queries: dict[tuple[str, str], Any] = {}
+
+    def build_ended(self, state: str, started: datetime | None, ended: datetime | None) -> None:
+        """Count a job of this server by its end state and time it (if it ever started)."""
+        self.build_jobs.labels(state).inc()
+        if started is not None and ended is not None:
+            self.build_duration.labels(state).observe((ended - started).total_seconds())
+
+    def observe_query(self, route: str, method: str, seconds: float) -> None:
+        child = self._queries.get((route, method))
+        if child is None:
+            child = self._queries[(route, method)] = self.query_latency.labels(route, method)
+        child.observe(seconds)
 
     def observe(self, method: str, route: str, status: int, seconds: float) -> None:
         key = (method, route, status)
@@ -116,6 +150,9 @@ class MetricsMiddleware:
             elapsed = time.perf_counter() - start
             route = _route_template(scope)
             self.metrics.observe(scope["method"], route, status, elapsed)
+            query = scope.get(QUERY_METHOD)
+            if query is not None:
+                self.metrics.observe_query(route, query, elapsed)
             if self.log_requests:
                 access_log.info(
                     "request",

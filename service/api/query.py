@@ -2,24 +2,35 @@
 
 Domain failures are :class:`~service.api.errors.ApiError` (single queries) or per-item error
 bodies (batches); the HTTP layer only serialises. Table queries read nothing but the
-in-memory :class:`~service.api.served.ServedTable` they are handed.
+in-memory :class:`~service.api.served.ServedTable` they are handed. What may take more than
+a fraction of a millisecond (a refinement, an optimal search, a batch) is a separate function,
+for the routes to run off the event loop.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
+from pydantic import ValidationError
 
-from service.api.errors import ApiError
-from service.api.served import HandContext, Lookup, ServedTable, hand_context, shipped_hands
+from service.api.errors import ApiError, ErrorBody, item_error, parse_json_body
+from service.api.schemas import BATCH_RESULTS, BatchResult, GraspBatchRequest, GraspRequest
+from service.api.served import HandContext, ServedTable, hand_context, shipped_hands
 from service.core import ik
-from service.core.answer import HEIGHT_TOL, Pose, answer_from_row, row_valid
+from service.core.answer import HEIGHT_TOL, GraspAnswer, Pose, answer_from_row, row_valid
 from service.core.hand_model import FINGER_ROLES
+from service.core.lookup import OUTSIDE_DOMAIN, OUTSIDE_GRID
 from service.core.quality import QualityParams
 from service.core.solver import STATUS_TEXT
-from service.core.tables import optimal_with_table, table_configuration, table_configurations
+from service.core.tables import (
+    climb_configuration,
+    optimal_with_table,
+    search_configuration,
+    table_configurations,
+)
 
 # The optimal search has no table grid to bound sizes; beyond 1 m no hand this service
 # ships reaches around an object, and the search would only spend its budget failing.
@@ -109,48 +120,38 @@ def invalid_reason(hand: HandContext, row: Sequence[float], h: float) -> str:
     return "the configuration is not valid"
 
 
-def pose_of(request: Any) -> Pose | None:
+def pose_of(request: GraspRequest) -> Pose | None:
     pose = request.object_pose
     return None if pose is None else Pose.from_position_quaternion(pose.position, pose.orientation)
 
 
-def table_row(served: ServedTable, h: float, w: float) -> tuple[Lookup, list[float]]:
-    """Region, surfaces and steps (ii)–(vii) for one object: its lookup and solver row.
-
-    Raises ``out_of_range``, or ``ungraspable`` outside the domain or without a region. The
-    row is the core's online answer (``table_configurations``: refined by a short compiled
-    climb where the surfaces' P_T-C just misses validity) and may still be invalid.
-    """
-    found = served.lookup(h, w)
-    if not found.in_grid:
-        raise out_of_range(served, h, w)
-    if not found.feasible:
-        raise outside_domain(served, h, w)
-    if found.reference is None:
-        raise no_region(served, h, w)
-    row, _, _ = table_configuration(served.table, h, w)
-    return found, row.tolist()
+# --- one object by the table -----------------------------------------------------------------
 
 
-def table_answer(
-    served: ServedTable, h: float, w: float, found: Lookup, row: list[float], pose: Pose | None
-) -> dict[str, Any]:
-    if not row_valid(row, h):
-        raise _ungraspable(h, w, invalid_reason(served.hand, row, h))
-    hand = served.hand
-    return answer_from_row(
-        row, h, w, hand=hand.name, root_link=hand.model.root_link, joint_names=hand.joint_names,
-        method="table", table_version=served.version, region=found.region,
-        world_from_object=pose,
-    )  # fmt: skip
+@dataclass(frozen=True, slots=True)
+class TableQuery:
+    """One object's table row. Where the surfaces' P_T-C just misses validity the row is
+    refined: first by a short climb, in :func:`table_query`; where that is not enough,
+    ``needs_search`` is set and :func:`searched` runs the full search from the table's P_T-C."""
+
+    served: ServedTable
+    height: float
+    width: float
+    region: int
+    row: list[float]
+    needs_search: bool
+    pose: Pose | None
+    start: list[float] | None = None  # the table's row the full search starts from
 
 
-def table_query(state: Any, request: Any) -> dict[str, Any]:
-    """``POST /grasp`` by the table for a validated request, in the calling thread.
+def table_query(state: Any, request: GraspRequest) -> TableQuery:
+    """Region, surfaces and steps (ii)–(vii) for one object: one compiled call, ~20 µs; where
+    its row is not valid (~4% of sizes), the short climb too (~0.5 ms). On the event loop: a
+    hop to a worker thread costs more than either.
 
-    ``state`` is the app's :class:`~service.api.state.AppState`. Where the surfaces' P_T-C
-    just misses validity the core refines it by a short compiled climb (≤ 120 solves, < 1 ms);
-    it holds the GIL, so a worker thread would block the event loop all the same.
+    ``state`` is the app's :class:`~service.api.state.AppState`. Raises ``warming_up``,
+    ``unknown_hand``, ``no_table``, ``out_of_range``, or ``ungraspable`` outside the domain
+    or without a region.
     """
     state.require_kernels()
     hand = resolve_hand(request.hand, state.settings.default_hand)
@@ -158,8 +159,44 @@ def table_query(state: Any, request: Any) -> dict[str, Any]:
     if served is None:
         raise state.no_table(hand)
     h, w = request.height, request.width
-    found, row = table_row(served, h, w)
-    return table_answer(served, h, w, found, row, pose_of(request))
+    region, solved = served.table.solve_one(h, w)
+    if region < 0:
+        raise (
+            out_of_range(served, h, w) if region == OUTSIDE_GRID
+            else outside_domain(served, h, w) if region == OUTSIDE_DOMAIN
+            else no_region(served, h, w)
+        )  # fmt: skip
+    pose = pose_of(request)
+    row = solved.tolist()
+    if row_valid(row, h):
+        return TableQuery(served, h, w, region, row, False, pose)
+    climbed = climb_configuration(served.table, h, w, solved).tolist()
+    if row_valid(climbed, h):
+        return TableQuery(served, h, w, region, climbed, False, pose)
+    return TableQuery(served, h, w, region, climbed, True, pose, start=row)
+
+
+def searched(query: TableQuery) -> TableQuery:
+    """The query with the full search's row (off the event loop: up to ~10 ms)."""
+    start = np.asarray(query.start if query.start is not None else query.row)
+    row = search_configuration(query.served.table, query.height, query.width, start)
+    return replace(query, row=row.tolist(), needs_search=False)
+
+
+def table_answer(query: TableQuery) -> GraspAnswer:
+    """The answer of a table query; ``ungraspable`` if its row is not valid."""
+    served, h, w, row = query.served, query.height, query.width, query.row
+    if not row_valid(row, h):
+        raise _ungraspable(h, w, invalid_reason(served.hand, row, h))
+    hand = served.hand
+    return answer_from_row(
+        row, h, w, hand=hand.name, root_link=hand.model.root_link, joint_names=hand.joint_names,
+        method="table", table_version=served.version, region=query.region,
+        world_from_object=query.pose,
+    )  # fmt: skip
+
+
+# --- one object by the full search -----------------------------------------------------------
 
 
 def grasp_optimal(
@@ -169,42 +206,53 @@ def grasp_optimal(
     w: float,
     pose: Pose | None,
     quality: QualityParams,
-) -> dict[str, Any]:
+) -> GraspAnswer:
     """One object by the full search (steps i + viii), cold and, where the active table covers
-    the size, also from its P_T-C (the better is kept); ~10 ms, run it off the event loop."""
+    the size, also from its P_T-C (the better is kept; the answer names that table set);
+    ~10 ms, run it off the event loop."""
     for name, value in (("height", h), ("width", w)):
         if value > MAX_OPTIMAL_SIZE:
             raise ApiError(
                 422, "out_of_range", f"{name} {_m(value)} is above {_m(MAX_OPTIMAL_SIZE)}", name
             )
-    table = None if served is None else served.table
+    covers = served is not None and served.lookup(h, w).reference is not None
+    table = served.table if served is not None and covers else None
     configs = optimal_with_table(table, hand.name, [h], [w], quality)
     row = configs.rows[0].tolist()
     if not row_valid(row, h):
         raise _ungraspable(h, w, invalid_reason(hand, row, h))
     return answer_from_row(
         row, h, w, hand=hand.name, root_link=hand.model.root_link, joint_names=hand.joint_names,
-        method="optimal", world_from_object=pose,
+        method="optimal", table_version=None if table is None else table.version,
+        world_from_object=pose,
     )  # fmt: skip
 
 
 # --- batches ---------------------------------------------------------------------------------
 
-BatchItem = dict[str, Any]  # {"index", "status", "answer" | "error"}
+# A result as (item index, status, its JSON by the BatchResult schema). Each answer is
+# serialised as soon as it is built: 10,000 answers kept as dicts (a million containers) would
+# make the collector walk them all, holding the GIL (and the event loop) for ~0.2 s.
+Serialised = tuple[int, int, bytes]
 
 
-def _fail(index: int, exc: ApiError) -> BatchItem:
-    return {"index": index, "status": exc.status, "answer": None, "error": exc.body()}
+def _result(result: BatchResult) -> Serialised:
+    return result["index"], result["status"], BATCH_RESULTS.item.dump_json(result)
+
+
+def _fail(index: int, exc: ApiError) -> Serialised:
+    error = ErrorBody.model_validate(exc.body())
+    return _result({"index": index, "status": exc.status, "answer": None, "error": error})
 
 
 def grasp_table_batch(
-    served: ServedTable, indices: list[int], requests: Sequence[Any]
-) -> list[BatchItem]:
+    served: ServedTable, indices: list[int], requests: Sequence[GraspRequest], threads: int = 1
+) -> list[Serialised]:
     """Table answers for many objects of one hand: one vectorised solve for all of them."""
     table = served.table
     h = np.array([r.height for r in requests], dtype=float)
     w = np.array([r.width for r in requests], dtype=float)
-    out: list[BatchItem | None] = [None] * len(requests)
+    out: list[Serialised | None] = [None] * len(requests)
     where = table.locate_many(h, w)
     in_grid = where.in_grid
     feasible = where.feasible & in_grid
@@ -220,10 +268,11 @@ def grasp_table_batch(
         out[k] = _fail(indices[k], exc)
     todo = np.flatnonzero(go)
     if todo.size:
-        configs, _ = table_configurations(table, h[todo], w[todo])
-        rows = configs.rows.tolist()
+        configs, _ = table_configurations(table, h[todo], w[todo], threads=threads)
+        rows = configs.rows
         hand = served.hand
-        for k, row in zip(todo.tolist(), rows, strict=True):
+        for k, r in zip(todo.tolist(), range(rows.shape[0]), strict=True):
+            row = rows[r].tolist()
             hk, wk = float(h[k]), float(w[k])
             if not row_valid(row, hk):
                 out[k] = _fail(indices[k], _ungraspable(hk, wk, invalid_reason(hand, row, hk)))
@@ -233,8 +282,15 @@ def grasp_table_batch(
                 joint_names=hand.joint_names, method="table", table_version=served.version,
                 region=int(region[k]), world_from_object=pose_of(requests[k]),
             )  # fmt: skip
-            out[k] = {"index": indices[k], "status": 200, "answer": answer, "error": None}
+            out[k] = _result({"index": indices[k], "status": 200, "answer": answer, "error": None})
     return [item for item in out if item is not None]
+
+
+def _item(raw: Any) -> GraspRequest:
+    try:
+        return GraspRequest.model_validate(raw)
+    except ValidationError as exc:
+        raise item_error(exc.errors()) from None
 
 
 def grasp_batch(
@@ -243,17 +299,15 @@ def grasp_batch(
     default_hand: str,
     served_for: Callable[[str], ServedTable | None],
     no_table: Callable[[str], ApiError],
-    validate: Callable[[Any], Any],
-) -> list[BatchItem]:
-    """Validate every item, group the good ones by hand, answer each group in one solve.
-
-    ``validate`` turns a raw item into a request or raises an ``ApiError`` for it.
-    """
-    results: list[BatchItem] = []
-    groups: dict[str, tuple[list[int], list[Any]]] = {}
+    threads: int = 1,
+) -> list[Serialised]:
+    """Validate every item, group the good ones by hand, answer each group in one solve;
+    the serialised results in item order."""
+    results: list[Serialised] = []
+    groups: dict[str, tuple[list[int], list[GraspRequest]]] = {}
     for index, raw in enumerate(items):
         try:
-            request = validate(raw)
+            request = _item(raw)
             hand = resolve_hand(request.hand, default_hand)
             if request.method != "table":
                 raise ApiError(
@@ -272,17 +326,54 @@ def grasp_batch(
             missing = no_table(hand)
             results.extend(_fail(i, missing) for i in ids)
         else:
-            results.extend(grasp_table_batch(served, ids, reqs))
-    results.sort(key=lambda item: item["index"])
+            results.extend(grasp_table_batch(served, ids, reqs, threads))
+    results.sort(key=lambda item: item[0])
     return results
+
+
+def batch_json(results: list[Serialised]) -> bytes:
+    """The batch answer (``GraspBatchResponse``): its envelope by the schema around the
+    serialised results."""
+    succeeded = sum(1 for _, status, _ in results if status == 200)
+    empty = BATCH_RESULTS.envelope(len(results), succeeded)  # b'{..."results":[]}'
+    return empty[:-2] + b",".join(payload for *_, payload in results) + empty[-2:]
+
+
+def answer_batch(
+    body: bytes,
+    content_type: str | None,
+    *,
+    limit: int,
+    default_hand: str,
+    served_for: Callable[[str], ServedTable | None],
+    no_table: Callable[[str], ApiError],
+    threads: int = 1,
+) -> bytes:
+    """``POST /grasp/batch`` from its raw body to its JSON answer: parse, check, solve,
+    serialise, all of it off the event loop (a 10,000-item body is ~1 s of work)."""
+    batch = parse_json_body(GraspBatchRequest, body, content_type)
+    if len(batch.items) > limit:
+        raise ApiError(
+            413,
+            "too_many_items",
+            f"a batch holds at most {limit} items (GRASP_BATCH_LIMIT), got {len(batch.items)}",
+            "items",
+        )
+    results = grasp_batch(
+        batch.items, default_hand=default_hand, served_for=served_for, no_table=no_table,
+        threads=threads,
+    )  # fmt: skip
+    return batch_json(results)
 
 
 __all__ = [
     "MAX_OPTIMAL_SIZE",
-    "grasp_batch",
+    "TableQuery",
+    "answer_batch",
     "grasp_optimal",
     "hand_context",
-    "pose_of",
     "resolve_hand",
+    "searched",
+    "table_answer",
     "table_query",
 ]

@@ -8,12 +8,15 @@ strict: a JSON string, boolean or null where a number belongs is refused, and so
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, WithJsonSchema, field_validator
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, WithJsonSchema, field_validator
+from typing_extensions import TypedDict
 
 from service.api.errors import ErrorBody
+from service.core.answer import GraspAnswer
 
 # A quaternion whose norm is off by more than this is refused rather than normalised: 1e-3
 # passes float32 round-off and 4-decimal quaternions, and catches a wrong order or a typo.
@@ -66,79 +69,6 @@ class GraspRequest(_Inbound):
     )
 
 
-class Wrist(BaseModel):
-    position: Vector3
-    orientation: list[float] = Field(description="[x, y, z, w]")
-    frame: Literal["object", "world"]
-    link: str
-
-
-class JointState(BaseModel):
-    name: list[str]
-    position: list[float]
-
-
-class WristAngles(BaseModel):
-    theta_h4: float
-    theta_h5: float
-    theta_h6: float
-
-
-class TipAngles(BaseModel):
-    theta_11: float
-    theta_12: float
-
-
-class Fingertips(BaseModel):
-    thumb: TipAngles
-    index: TipAngles
-    middle: TipAngles
-    ring: TipAngles
-
-
-class VirtualJoints(BaseModel):
-    wrist: WristAngles
-    fingertips: Fingertips
-
-
-class Contact(BaseModel):
-    point: Vector3
-    fingertip_centre: Vector3
-
-
-class Contacts(BaseModel):
-    thumb: Contact
-    index: Contact
-    middle: Contact
-    ring: Contact
-
-
-class Quality(BaseModel):
-    q: float
-    hand: float
-    fingertips: float
-    height: float
-
-
-class GraspAnswer(BaseModel):
-    hand: str
-    table_version: int | None
-    region: int | None
-    method: Method
-    height: float
-    width: float
-    wrist: Wrist
-    reference_point: Vector3 = Field(description="P_T-C, in the wrist's frame")
-    joints: JointState
-    virtual_joints: VirtualJoints
-    contacts: Contacts
-    quality: Quality
-    allowed_height: float
-    within_limits: bool
-    valid: bool
-    status: str
-
-
 # --- POST /grasp/batch -----------------------------------------------------------------------
 
 
@@ -155,17 +85,32 @@ class GraspBatchRequest(_Inbound):
     ]
 
 
-class BatchResult(BaseModel):
-    index: int
-    status: int = Field(description="the status POST /grasp would answer for this item")
-    answer: GraspAnswer | None = None
-    error: ErrorBody | None = None
+class BatchResult(TypedDict):
+    index: Annotated[int, Field(description="the item's position in the request")]
+    status: Annotated[int, Field(description="the status POST /grasp would answer for it")]
+    answer: GraspAnswer | None
+    error: ErrorBody | None
 
 
-class GraspBatchResponse(BaseModel):
+class GraspBatchResponse(TypedDict):
     count: int
-    succeeded: int
-    results: list[BatchResult]
+    succeeded: Annotated[int, Field(description="results with status 200")]
+    results: Annotated[list[BatchResult], Field(description="one per item, in request order")]
+
+
+@dataclass(frozen=True)
+class BatchSerialiser:
+    """The batch answer's schema as serialisers: the envelope and one result."""
+
+    envelope_type: TypeAdapter[GraspBatchResponse]
+    item: TypeAdapter[BatchResult]
+
+    def envelope(self, count: int, succeeded: int) -> bytes:
+        """``{"count": ..., "succeeded": ..., "results": []}`` with no results."""
+        return self.envelope_type.dump_json({"count": count, "succeeded": succeeded, "results": []})
+
+
+BATCH_RESULTS = BatchSerialiser(TypeAdapter(GraspBatchResponse), TypeAdapter(BatchResult))
 
 
 # --- hands -----------------------------------------------------------------------------------

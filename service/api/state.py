@@ -12,9 +12,16 @@ has a table set.
 
 from __future__ import annotations
 
+import gc
 import logging
+import os
+import sys
 import threading
+from collections.abc import Callable
+from typing import TypeVar
 
+import anyio.to_thread
+from anyio import CapacityLimiter
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -32,6 +39,9 @@ from service.store.models import utcnow
 
 log = logging.getLogger("service")
 
+Result = TypeVar("Result")
+SWITCH_INTERVAL = 0.001  # s
+
 
 class AppState:
     def __init__(self, settings: Settings, engine: Engine, metrics: Metrics) -> None:
@@ -47,9 +57,14 @@ class AppState:
         self._stop = threading.Event()
         self._poller: threading.Thread | None = None
         self._late_loads: KernelLoadWatch | None = None
+        self._heavy: CapacityLimiter | None = None
 
     @classmethod
     def start(cls, settings: Settings, metrics: Metrics) -> AppState:
+        # While heavy requests run Python on worker threads, the event loop waits for the GIL
+        # up to one switch interval each time it wants it back (5 ms by default, several
+        # times per request); 1 ms keeps a table answer's latency low beside them.
+        sys.setswitchinterval(SWITCH_INTERVAL)
         db.upgrade_to_head(settings.database_url)
         state = cls(settings, db.make_engine(settings.database_url), metrics)
         state.runner.reap()
@@ -116,6 +131,10 @@ class AppState:
             self.kernel_error = f"{type(exc).__name__}: {exc}"
             return
         self.metrics.kernel_warmup_seconds.set(seconds)
+        # Everything loaded so far (numba's compiled code, FastAPI, the tables) lives as long
+        # as the process: moved out of the collector's sight, a full collection during a
+        # 10,000-item batch no longer walks it (a batch took 1.3 s instead of 0.3 s).
+        gc.freeze()
         self._late_loads = KernelLoadWatch(self.metrics.kernel_loads_after_ready.inc).start()
         self.kernels_ready.set()
         log.info("kernels ready", extra={"seconds": round(seconds, 3)})
@@ -135,6 +154,20 @@ class AppState:
         )
 
     # --- serving ---------------------------------------------------------------------------
+
+    def heavy_threads(self) -> int:
+        return self.settings.heavy_threads or os.cpu_count() or 1
+
+    async def run_heavy(self, work: Callable[[], Result]) -> Result:
+        """``work`` (a batch, an optimal search, a refinement) on a worker thread.
+
+        Its kernels release the GIL, so the event loop answers table queries meanwhile; at most
+        ``heavy_threads()`` run at once, so heavy requests queue rather than crowd the CPUs
+        and the threadpool the other routes share.
+        """
+        if self._heavy is None:  # made here: a limiter belongs to the running event loop
+            self._heavy = CapacityLimiter(self.heavy_threads())
+        return await anyio.to_thread.run_sync(work, limiter=self._heavy)
 
     def served(self, hand: str) -> ServedTable | None:
         return self.tables.get(hand)

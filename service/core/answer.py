@@ -1,8 +1,11 @@
-"""The ``/grasp`` answer, built from one solver row with plain Python floats.
+"""The ``/grasp`` answer: its schema and the one function that builds it from a solver row.
 
-Shared by the HTTP service and ``python -m offline solve`` so both speak one format. Per row
-and without numpy or scipy objects it costs a few microseconds (a scipy ``Rotation`` alone is
-~30 µs, a tenth of an HTTP request); tests check it against scipy and numpy.
+Shared by the HTTP service and ``python -m offline solve`` so both speak one format. The schema
+is a set of ``TypedDict``s: mypy checks that :func:`answer_from_row` builds exactly this shape,
+FastAPI documents it as the routes' ``response_model``, and :data:`ANSWER` serialises it by the
+same schema in pydantic's compiled serialiser (a ``BaseModel`` would cost a validation of our
+own output per answer, a tenth of a request). Built with plain Python floats, without numpy or
+scipy objects (a scipy ``Rotation`` alone is ~30 µs); tests check it against scipy and numpy.
 """
 
 from __future__ import annotations
@@ -10,14 +13,108 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Literal
+
+from pydantic import ConfigDict, Field, TypeAdapter, with_config
+from typing_extensions import TypedDict
 
 from service.core import ik
-from service.core.hand_model import FINGER_ROLES, HandModel
+from service.core.hand_model import HandModel
 from service.core.solver import STATUS_TEXT, Configurations
 
 Matrix3 = tuple[float, float, float, float, float, float, float, float, float]  # row-major
 HEIGHT_TOL = ik.HEIGHT_TOL  # as in Configurations.valid and the compiled table path
+
+
+Vector3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+
+
+class Wrist(TypedDict):
+    position: Vector3
+    orientation: Annotated[list[float], Field(description="unit quaternion [x, y, z, w]")]
+    frame: Literal["object", "world"]
+    link: Annotated[str, Field(description="the URDF link the pose is of (the hand's root)")]
+
+
+class JointState(TypedDict):
+    """As ``sensor_msgs/JointState``: names and positions (rad) in the same order."""
+
+    name: list[str]
+    position: list[float]
+
+
+class WristAngles(TypedDict):
+    theta_h4: float
+    theta_h5: float
+    theta_h6: float
+
+
+class TipAngles(TypedDict):
+    theta_11: float
+    theta_12: float
+
+
+class Fingertips(TypedDict):
+    thumb: TipAngles
+    index: TipAngles
+    middle: TipAngles
+    ring: TipAngles
+
+
+class VirtualJoints(TypedDict):
+    wrist: WristAngles
+    fingertips: Fingertips
+
+
+class Contact(TypedDict):
+    point: Vector3
+    fingertip_centre: Vector3
+
+
+class Contacts(TypedDict):
+    thumb: Contact
+    index: Contact
+    middle: Contact
+    ring: Contact
+
+
+class Quality(TypedDict):
+    q: Annotated[float, Field(description="the paper's Q = Q_H · Q_F · Q_h, in [0, 1]")]
+    hand: float
+    fingertips: float
+    height: float
+
+
+@with_config(ConfigDict(ser_json_inf_nan="null"))  # JSON has no NaN; an unsolved row has some
+class GraspAnswer(TypedDict):
+    hand: str
+    table_version: Annotated[
+        int | None,
+        Field(description="the table set answered from (optimal: the one its search also "
+              "started from), null without one"),
+    ]  # fmt: skip
+    region: int | None
+    method: Literal["table", "optimal"]
+    height: float
+    width: float
+    wrist: Wrist
+    reference_point: Annotated[Vector3, Field(description="P_T-C, in the wrist's frame")]
+    joints: JointState
+    virtual_joints: VirtualJoints
+    contacts: Contacts
+    quality: Quality
+    allowed_height: float
+    within_limits: bool
+    valid: bool
+    status: str
+
+
+ANSWER: TypeAdapter[GraspAnswer] = TypeAdapter(GraspAnswer)
+
+
+def answer_json(answer: GraspAnswer) -> bytes:
+    """The answer as JSON by its schema (non-finite floats as null, as JSON has none)."""
+    return ANSWER.dump_json(answer)
 
 
 @dataclass(frozen=True, slots=True)
@@ -100,11 +197,11 @@ def answer_from_row(
     hand: str,
     root_link: str,
     joint_names: list[str],
-    method: str,
+    method: Literal["table", "optimal"],
     table_version: int | None = None,
     region: int | None = None,
     world_from_object: Pose | None = None,
-) -> dict[str, Any]:
+) -> GraspAnswer:
     """The answer for one solver row (``ik.ROW`` floats); positions in O, or in the world
     frame when ``world_from_object`` is given."""
     rot = row[ik.WROT : ik.WROT + 9]
@@ -112,7 +209,7 @@ def answer_from_row(
     ref = list(row[ik.REF : ik.REF + 3])
     tips = [list(row[ik.TIPS + 3 * f : ik.TIPS + 3 * f + 3]) for f in range(4)]
     contacts = [list(row[ik.CONT + 3 * f : ik.CONT + 3 * f + 3]) for f in range(4)]
-    frame = "object"
+    frame: Literal["object", "world"] = "object"
     if world_from_object is not None:
         rot = world_from_object.rotate(rot)
         pos = world_from_object.apply(pos)
@@ -144,13 +241,17 @@ def answer_from_row(
                 "theta_h6": row[ik.WANG + 2],
             },
             "fingertips": {
-                role: {"theta_11": ta[2 * f], "theta_12": ta[2 * f + 1]}
-                for f, role in enumerate(FINGER_ROLES)
+                "thumb": {"theta_11": ta[0], "theta_12": ta[1]},
+                "index": {"theta_11": ta[2], "theta_12": ta[3]},
+                "middle": {"theta_11": ta[4], "theta_12": ta[5]},
+                "ring": {"theta_11": ta[6], "theta_12": ta[7]},
             },
         },
-        "contacts": {
-            role: {"point": contacts[f], "fingertip_centre": tips[f]}
-            for f, role in enumerate(FINGER_ROLES)
+        "contacts": {  # FINGER_ROLES order
+            "thumb": {"point": contacts[0], "fingertip_centre": tips[0]},
+            "index": {"point": contacts[1], "fingertip_centre": tips[1]},
+            "middle": {"point": contacts[2], "fingertip_centre": tips[2]},
+            "ring": {"point": contacts[3], "fingertip_centre": tips[3]},
         },
         "quality": {
             "q": row[ik.QUAL],
@@ -169,11 +270,11 @@ def grasp_answers(
     model: HandModel,
     configs: Configurations,
     *,
-    method: str,
+    method: Literal["table", "optimal"],
     table_version: int | None = None,
     regions: Sequence[int | None] | None = None,
     world_from_object: Pose | None = None,
-) -> list[dict[str, Any]]:
+) -> list[GraspAnswer]:
     """:func:`answer_from_row` for every configuration of a batch."""
     names = model.actuated_joint_names
     return [

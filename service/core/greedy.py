@@ -19,7 +19,7 @@ PROBE_CELL = 0.02
 PROBE_HALF = 2
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _score(height: float, q: float, row: FloatArray) -> float:
     """What the search maximises: Q, with every valid configuration ranked above every
     invalid one (Q ≤ 1, so valid ones score 1 + Q). Q's exponential tails past the ranges let
@@ -28,7 +28,7 @@ def _score(height: float, q: float, row: FloatArray) -> float:
     return q + 1.0 if valid and q > 0.0 else q
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _evaluate(
     height: float,
     width: float,
@@ -45,7 +45,7 @@ def _evaluate(
     return _score(height, q, row)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def initial_reference(hand: HandArrays, width: float, out: FloatArray) -> None:
     """Step (i): P_T-C where two circles orthogonal to the grasp plane meet.
 
@@ -66,7 +66,7 @@ def initial_reference(hand: HandArrays, width: float, out: FloatArray) -> None:
     out[2] = math.sqrt(z2) if z2 > 0.0 else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def search_one(
     height: float,
     width: float,
@@ -140,7 +140,7 @@ def search_one(
     return evals, step
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def search_many(
     heights: FloatArray,
     widths: FloatArray,

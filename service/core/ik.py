@@ -41,12 +41,12 @@ LIMIT_TOL = 1e-9  # rad: round-off allowance when testing a value against its ra
 HEIGHT_TOL = 1e-12  # m: round-off allowance on "allowed height >= desired height"
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _wrap(a: float) -> float:
     return math.atan2(math.sin(a), math.cos(a))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _flex_sum(lengths: FloatArray, phi: float) -> tuple[float, float, float, float]:
     """Equal-flexion tip (x, z) in the first flexion frame and its derivative in phi."""
     s1 = math.sin(phi)
@@ -63,7 +63,7 @@ def _flex_sum(lengths: FloatArray, phi: float) -> tuple[float, float, float, flo
     return x, z, dx, dz
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def flex_from_distance(hand: HandArrays, f: int, distance: float) -> tuple[bool, float]:
     """Step (ii)/(vii): the equal flexion angle whose tip is ``distance`` from the centre.
 
@@ -90,7 +90,7 @@ def flex_from_distance(hand: HandArrays, f: int, distance: float) -> tuple[bool,
     return True, phi
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def wrist_angles(v0: FloatArray, v: FloatArray) -> tuple[bool, float, float]:
     """Step (iii): Θ_H-4 (about O's y) and Θ_H-5 (about O's x) with R4·R5·v0 = v.
 
@@ -117,7 +117,7 @@ def wrist_angles(v0: FloatArray, v: FloatArray) -> tuple[bool, float, float]:
     return True, best4, best5
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def wrist_rotation(th4: float, th5: float, base: FloatArray, out: FloatArray) -> None:
     """R = Ry(Θ_H-4)·Rx(Θ_H-5)·R0, R0 = ``base`` (the palm's axes in O at zero angles)."""
     c4, s4 = math.cos(th4), math.sin(th4)
@@ -128,7 +128,7 @@ def wrist_rotation(th4: float, th5: float, base: FloatArray, out: FloatArray) ->
             out[i, j] = m[i][0] * base[0, j] + m[i][1] * base[1, j] + m[i][2] * base[2, j]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _thumb_residual(
     geom: FloatArray, a: float, rho2: float, s1: float, c1: float
 ) -> tuple[bool, float, float, float, float]:
@@ -154,14 +154,14 @@ def _thumb_residual(
     return True, yy * yy + zz * zz - rho2, 2 * yy * ds + 2 * zz * dgz, s, gz
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _thumb_at(
     geom: FloatArray, a: float, rho2: float, phi: float
 ) -> tuple[bool, float, float, float, float]:
     return _thumb_residual(geom, a, rho2, math.sin(phi), math.cos(phi))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def thumb_ik(
     hand: HandArrays, target: FloatArray, decay: float
 ) -> tuple[bool, float, float, float]:
@@ -237,7 +237,7 @@ def thumb_ik(
     return best_q >= 0.0, out12, out13, outphi
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def hand_scratch_rot(
     a: FloatArray, b: FloatArray
 ) -> tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]:
@@ -260,7 +260,7 @@ def hand_scratch_rot(
     return (r0, r1, r2)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def finger_on_face(
     hand: HandArrays,
     f: int,

@@ -17,7 +17,7 @@ from service.core.structure import FloatArray, HandArrays
 NO_LIMIT_HEIGHT = 1.0  # m: reported as allowed height when no geometry lies over the object
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def axis_rotation(axis: FloatArray, angle: float, out: FloatArray) -> None:
     """Rodrigues: rotation by ``angle`` about the unit ``axis`` (3,), into ``out`` (3, 3)."""
     c = math.cos(angle)
@@ -35,7 +35,7 @@ def axis_rotation(axis: FloatArray, angle: float, out: FloatArray) -> None:
     out[2, 2] = c + z * z * v
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def link_poses(
     q: FloatArray, hand: HandArrays, rot: FloatArray, pos: FloatArray, work: FloatArray
 ) -> None:
@@ -72,14 +72,14 @@ def link_poses(
             rot[k] = work[1]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def pose_scratch(hand: HandArrays) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Scratch arrays for :func:`link_poses`, allocated once per batch: rot, pos, work."""
     n_links = hand.link_parent.shape[0]
     return np.zeros((n_links, 3, 3)), np.zeros((n_links, 3)), np.zeros((2, 3, 3))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def link_poses_many(q: FloatArray, hand: HandArrays, out: FloatArray) -> None:
     """Batch of :func:`link_poses`: ``q`` (n, 16) → ``out`` (n, L, 4, 4) palm-frame poses."""
     n_links = hand.link_parent.shape[0]
@@ -102,7 +102,7 @@ def link_poses_batch(q: FloatArray, hand: HandArrays) -> FloatArray:
 
 
 # --------------------------------------------------------------------------- quality (§2.3)
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def joint_quality(theta: float, lo: float, hi: float, decay: float) -> float:
     """1 at the range centre, linear to 0.5 at the bounds, 0.5·exp(-decay·excess) outside."""
     half = 0.5 * (hi - lo)
@@ -112,7 +112,7 @@ def joint_quality(theta: float, lo: float, hi: float, decay: float) -> float:
     return 0.5 * math.exp(-decay * (d - half))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def tip_quality(theta: float, lo: float, hi: float, decay: float) -> float:
     """As :func:`joint_quality` but quadratic inside the range (the paper's fingertip rule)."""
     half = 0.5 * (hi - lo)
@@ -123,7 +123,7 @@ def tip_quality(theta: float, lo: float, hi: float, decay: float) -> float:
     return 0.5 * math.exp(-decay * (d - half))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def height_quality(allowed: float, desired: float, decay: float) -> float:
     """1 when the allowed height reaches the desired one, exp(-decay·shortfall) otherwise."""
     if allowed >= desired:
@@ -132,7 +132,7 @@ def height_quality(allowed: float, desired: float, decay: float) -> float:
 
 
 # ------------------------------------------------------------------------- allowed height
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def allowed_height(
     hand: HandArrays,
     half_width: float,

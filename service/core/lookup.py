@@ -36,7 +36,7 @@ class TableArrays(NamedTuple):
     raster: np.ndarray  # (2, n_h, n_w) region row per grid sample, parts 3 and 2; -1: none
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _cell(axis: FloatArray, x: float) -> tuple[int, int]:
     """Grid indices below and above x (equal when x is on a grid line)."""
     n = axis.shape[0]
@@ -46,7 +46,7 @@ def _cell(axis: FloatArray, x: float) -> tuple[int, int]:
     return max(above - 1, 0), above
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _nearest(axis: FloatArray, x: float) -> int:
     """Index of the grid line nearest x on a uniform axis (half-way rounds up), clipped."""
     n = axis.shape[0]
@@ -56,7 +56,7 @@ def _nearest(axis: FloatArray, x: float) -> int:
     return min(max(k, 0), n - 1)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _ceiling_at(t: TableArrays, w: float) -> float:
     """The part-3 ceiling interpolated between grid widths (NaN if either side has none)."""
     j0, j1 = _cell(t.widths, w)
@@ -66,7 +66,7 @@ def _ceiling_at(t: TableArrays, w: float) -> float:
     return t.ceiling[j0] + a * (t.ceiling[j1] - t.ceiling[j0])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def locate(t: TableArrays, h: float, w: float) -> tuple[bool, bool, int]:
     """(inside the grid, feasible, region row or -1) of one size.
 
@@ -97,7 +97,7 @@ def locate(t: TableArrays, h: float, w: float) -> tuple[bool, bool, int]:
     return in_grid, feasible, -1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def surface_point(t: TableArrays, r: int, h: float, w: float, out: FloatArray) -> None:
     """P_T-C of region row ``r`` at (h, w) into ``out`` (3,)."""
     terms = (h * h, w * w, h * w, h, w, 1.0)
@@ -108,7 +108,7 @@ def surface_point(t: TableArrays, r: int, h: float, w: float, out: FloatArray) -
         out[k] = acc
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def locate_many(
     t: TableArrays,
     heights: FloatArray,
@@ -131,7 +131,7 @@ def locate_many(
             refs[s, :] = np.nan
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def table_solve_many(
     t: TableArrays,
     heights: FloatArray,
@@ -162,4 +162,41 @@ def table_solve_many(
         valid[s] = out[s, STATUS] == OK and out[s, INLIM] > 0.5 and out[s, HALLOW] >= h - HEIGHT_TOL
 
 
-__all__ = ["NO_REGION", "ROW", "TableArrays", "locate", "locate_many", "table_solve_many"]
+# table_solve_one's answer when it solves nothing (a region index is >= 0).
+NO_FITTED_REGION = -1
+OUTSIDE_GRID = -2
+OUTSIDE_DOMAIN = -3
+
+
+@njit(cache=True, nogil=True)
+def table_solve_one(
+    t: TableArrays, h: float, w: float, hand: HandArrays, decay: FloatArray, out: FloatArray
+) -> int:
+    """One object in one call (a request's whole table path): the region index with its
+    configuration in ``out`` (ROW,), or OUTSIDE_GRID, OUTSIDE_DOMAIN or NO_FITTED_REGION."""
+    in_grid, feasible, r = locate(t, h, w)
+    if not in_grid:
+        return OUTSIDE_GRID
+    if not feasible:
+        return OUTSIDE_DOMAIN
+    if r < 0:
+        return NO_FITTED_REGION
+    rot, pos, work = pose_scratch(hand)
+    tc = np.empty(3)
+    surface_point(t, r, h, w, tc)
+    solve_one(h, w, tc, hand, decay, out, rot, pos, work)
+    return int(t.region_index[r])
+
+
+__all__ = [
+    "NO_FITTED_REGION",
+    "NO_REGION",
+    "OUTSIDE_DOMAIN",
+    "OUTSIDE_GRID",
+    "ROW",
+    "TableArrays",
+    "locate",
+    "locate_many",
+    "table_solve_many",
+    "table_solve_one",
+]

@@ -46,12 +46,12 @@ from service.core.kernels import (
 from service.core.structure import FloatArray, HandArrays
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def sum_row(m: FloatArray, i: int, v: FloatArray) -> float:
     return m[i, 0] * v[0] + m[i, 1] * v[1] + m[i, 2] * v[2]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _fail(out: FloatArray, status: int) -> None:
     out[QUAL : QUAL + 4] = 0.0
     out[STATUS] = status
@@ -59,7 +59,7 @@ def _fail(out: FloatArray, status: int) -> None:
     out[HALLOW] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def solve_one(
     height: float,
     width: float,
@@ -158,7 +158,7 @@ def solve_one(
     return _score(height, width, hand, decay, out, rot, pos, wr, wp)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _score(
     height: float,
     width: float,
@@ -214,7 +214,7 @@ def _score(
     return out[QUAL]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def solve_many(
     heights: FloatArray,
     widths: FloatArray,

@@ -8,6 +8,8 @@ height, so an ungraspable size is known without solving.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -20,6 +22,7 @@ from service.core.lookup import (
     locate_many,
     surface_point,
     table_solve_many,
+    table_solve_one,
 )
 from service.core.quality import QualityParams
 from service.core.search import SearchParams, optimal_configurations
@@ -124,6 +127,21 @@ class GraspTable:
         point = (float(ref[0]), float(ref[1]), float(ref[2]))
         return Location(bool(in_grid), bool(feasible), int(t.region_index[r]), point)
 
+    def solve_one(self, height: float, width: float) -> tuple[int, FloatArray]:
+        """Where one size falls and, inside a region, its configuration, in one compiled
+        call: (the region index, or OUTSIDE_GRID, OUTSIDE_DOMAIN, NO_FITTED_REGION; the
+        solver row (ROW,), unset unless a region holds the size). Not refined."""
+        row = np.empty(ROW)
+        code = table_solve_one(
+            self.arrays,  # type: ignore[attr-defined]
+            float(height),
+            float(width),
+            arrays_for(self.hand),
+            self.decay,  # type: ignore[attr-defined]
+            row,
+        )
+        return int(code), row
+
     def locate_many(self, heights: object, widths: object) -> Locations:
         """Where each size falls, vectorised over (n,)."""
         h, w = check_sizes(heights, widths)
@@ -177,43 +195,117 @@ class Locations(NamedTuple):
 REFINE_SEARCH = SearchParams(first_step=0.00025, last_step=0.0000625, max_evals=120)
 
 
+# Below this many sizes per thread a batch is solved on one thread: starting a thread costs
+# about what the kernel spends on a few hundred sizes (a refinement: on a few).
+MIN_SIZES_PER_THREAD = 2000
+MIN_REFINES_PER_THREAD = 50
+
+
+def _in_parts(n: int, threads: int, least: int, work: Callable[[slice], None]) -> None:
+    """``work`` on consecutive slices of range(n): one, or up to ``threads`` of at least
+    ``least`` items each on as many threads (the kernels release the GIL)."""
+    if n == 0:
+        return
+    parts = max(1, min(threads, n // least))
+    if parts == 1:  # one size per request is the common case: no slicing, no pool
+        work(slice(0, n))
+        return
+    bounds = np.linspace(0, n, parts + 1).astype(int)
+    with ThreadPoolExecutor(parts, thread_name_prefix="table-solve") as pool:
+        done = [pool.submit(work, slice(bounds[k], bounds[k + 1])) for k in range(parts)]
+        for future in done:
+            future.result()
+
+
 def table_configurations(
-    table: GraspTable, heights: object, widths: object, refine: bool = True
+    table: GraspTable, heights: object, widths: object, refine: bool = True, threads: int = 1
 ) -> tuple[Configurations, np.ndarray]:
     """The online answer: P_T-C from the surfaces, then steps (ii)–(vii), compiled in one call.
 
     With ``refine``, sizes whose table configuration is not valid are refined by a short
     greedy search started at the table's P_T-C (no probe lattice), then, where still not
     valid, by the full greedy search from it; returns the configurations and the mask of
-    refined sizes. Rows of sizes outside every region have status ``NO_REGION``.
+    refined sizes. Rows of sizes outside every region have status ``NO_REGION``. The kernels
+    release the GIL: with ``threads`` > 1 a large batch is split across that many threads.
     """
     h, w = check_sizes(heights, widths)
-    out, regions, valid = _solve(table, h, w)
+    out, regions, valid = _solve(table, h, w, threads)
     refined = ~valid & (regions >= 0) & refine
-    if refined.any():
-        _refine(table, h, w, out, np.flatnonzero(refined))
+    todo = np.flatnonzero(refined)
+
+    def refine_part(s: slice) -> None:
+        _refine(table, h, w, out, todo[s])
+
+    _in_parts(todo.size, threads, MIN_REFINES_PER_THREAD, refine_part)
     return Configurations(h, w, out), refined
 
 
 def table_configuration(
-    table: GraspTable, height: float, width: float
+    table: GraspTable, height: float, width: float, refine: bool = True
 ) -> tuple[FloatArray, int, bool]:
     """:func:`table_configurations` for one size, without the batch's array handling:
-    (the solver row (ROW,), the region or -1, whether it was refined)."""
+    (the solver row (ROW,), the region or -1, whether it was refined or, without ``refine``,
+    needs refining: see :func:`climb_configuration`)."""
     h = np.array([float(height)])
     w = np.array([float(width)])
     out, regions, valid = _solve(table, h, w)
     refined = bool(not valid[0] and regions[0] >= 0)
-    if refined:
+    if refined and refine:
         _refine(table, h, w, out, np.array([0]))
     return out[0], int(regions[0]), refined
 
 
-def _solve(table: GraspTable, h: FloatArray, w: FloatArray) -> tuple[FloatArray, Any, Any]:
+def climb_configuration(
+    table: GraspTable, height: float, width: float, row: FloatArray
+) -> FloatArray:
+    """The first refinement of one size whose table row (``table_configuration(refine=False)``)
+    is not valid: a short compiled climb from its P_T-C (≤ 120 solves, ~0.5 ms, 1.3 ms at
+    most over 2,000 random sizes); the row it ends on, valid or not."""
+    return _search_one(table, height, width, row, REFINE_SEARCH)
+
+
+def search_configuration(
+    table: GraspTable, height: float, width: float, row: FloatArray
+) -> FloatArray:
+    """The last refinement, where the climb did not reach validity: the full greedy search
+    from the table row's P_T-C (up to ~10 ms; run it off a serving loop)."""
+    return _search_one(table, height, width, row, SearchParams())
+
+
+def _search_one(
+    table: GraspTable, height: float, width: float, row: FloatArray, search: SearchParams
+) -> FloatArray:
+    quality = QualityParams.from_dict(table.quality)
+    start = np.asarray(row, dtype=float)[REF : REF + 3].reshape(1, 3)
+    found = optimal_configurations(
+        table.hand, [float(height)], [float(width)], quality, search, starts=start
+    ).configurations
+    return np.asarray(found.rows[0])
+
+
+def _solve(
+    table: GraspTable, h: FloatArray, w: FloatArray, threads: int = 1
+) -> tuple[FloatArray, Any, Any]:
     n = h.shape[0]
     out = np.empty((n, ROW))
     regions = np.empty(n, dtype=np.int64)
     valid = np.empty(n, dtype=np.bool_)
+
+    def solve(s: slice) -> None:
+        _solve_into(table, h[s], w[s], out[s], regions[s], valid[s])
+
+    _in_parts(n, threads, MIN_SIZES_PER_THREAD, solve)
+    return out, regions, valid
+
+
+def _solve_into(
+    table: GraspTable,
+    h: FloatArray,
+    w: FloatArray,
+    out: FloatArray,
+    regions: np.ndarray,
+    valid: np.ndarray,
+) -> None:
     table_solve_many(
         table.arrays,  # type: ignore[attr-defined]
         h,
@@ -224,7 +316,6 @@ def _solve(table: GraspTable, h: FloatArray, w: FloatArray) -> tuple[FloatArray,
         regions,
         valid,
     )
-    return out, regions, valid
 
 
 def _refine(table: GraspTable, h: FloatArray, w: FloatArray, out: FloatArray, idx: Any) -> None:

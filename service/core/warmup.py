@@ -92,6 +92,7 @@ def _run_online_path(hand: str) -> float:
     table = probe_table(hand)
     h, w = PROBE_HEIGHT, PROBE_WIDTH
     table.locate(h, w)
+    table.solve_one(h, w)
     table.locate_many([h, h], [w, w])
     table_configuration(table, h, w)
     table_configurations(table, [h, h], [w, w])

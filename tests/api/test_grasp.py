@@ -125,8 +125,13 @@ def test_optimal_method_passes_forward_kinematics(shared_client: TestClient) -> 
     )
     assert r.status_code == 200, r.json()
     answer = r.json()
-    assert answer["method"] == "optimal" and answer["table_version"] is None
+    # The search also started from the active table's P_T-C, so the answer names that set.
+    assert answer["method"] == "optimal" and answer["table_version"] == 1
     check_fingertips(answer, pose)
+    beyond = {"height": 0.5, "width": 0.05, "method": "optimal"}  # outside the table's grid
+    r = shared_client.post("/grasp", json=beyond)
+    if r.status_code == 200:
+        assert r.json()["table_version"] is None
 
 
 def test_table_quality_close_to_optimal_off_grid(
@@ -333,38 +338,36 @@ def test_mini_table_has_regions_of_both_parts(mini_table: GraspTable) -> None:
     assert ServedTable.from_table(mini_table).lookup(0.03, 0.05) == mini_table.locate(0.03, 0.05)
 
 
-def test_fast_lane_answers_exactly_like_the_route(
+def test_every_grasp_body_goes_through_the_route(
     seeded_url: str, mini_table: GraspTable, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    # One HTTP path: answers and refusals alike come from the route, under its template.
     from service.api.routers import grasp as route_module
 
     calls: list[int] = []
-    original = route_module.table_query
+    original = route_module.parse_json_body
 
     def counted(*args: Any) -> Any:
         calls.append(1)
         return original(*args)
 
-    monkeypatch.setattr(route_module, "table_query", counted)
+    monkeypatch.setattr(route_module, "parse_json_body", counted)
     rng = np.random.default_rng(3)
-    heights, widths = random_sizes(8, seed=8, table=mini_table)
+    heights, widths = random_sizes(4, seed=8, table=mini_table)
     bodies: list[Any] = [{"height": h, "width": w} for h, w in zip(heights, widths, strict=True)]
     bodies += [
         {"height": 0.03, "width": 0.04, "object_pose": random_pose(rng)},
-        {"height": 0.03, "width": 0.04, "hand": HAND, "method": "table"},
         {"height": 0.5, "width": 0.04},  # out of range
         {"height": 0.07, "width": 0.08},  # ungraspable
-        {"height": 0.03, "width": 0.04, "hand": "shadow"},
+        {"height": "x", "width": 0.04},
+        [1],
     ]
-    lane_only = len(bodies)
-    bodies += [{"height": "x", "width": 0.04}, {"width": 0.04}, [1]]  # validation errors
-    with serve(make_settings(seeded_url, fast_lane=True)) as fast:
-        answers = [fast.post("/grasp", json=body) for body in bodies]
-        assert calls == []  # the route never ran: the lane answered, or FastAPI refused
-    with serve(make_settings(seeded_url, fast_lane=False)) as slow:
-        for body, got in zip(bodies, answers, strict=True):
-            expected = slow.post("/grasp", json=body)
-            assert got.status_code == expected.status_code, body
-            assert got.content == expected.content, body
-            assert got.headers["content-type"] == expected.headers["content-type"]
-    assert len(calls) == lane_only
+    with serve(make_settings(seeded_url)) as client:
+        statuses = [client.post("/grasp", json=body).status_code for body in bodies]
+        metrics = client.get("/metrics").text
+    assert calls == [1] * len(bodies)
+    assert statuses[-4:] == [422, 422, 422, 422]
+    for status in set(statuses):
+        line = f'grasp_http_requests_total{{method="POST",route="/grasp",status="{status}"}}'
+        assert f"{line} {float(statuses.count(status))}" in metrics, metrics
+    assert 'route="unmatched"' not in metrics.replace('route="unmatched",status="404"', "")

@@ -90,6 +90,23 @@ def test_health_ready_and_metrics(shared_client: TestClient) -> None:
     assert 'grasp_active_table_version{hand="allegro_right"} 1.0' in text
 
 
+def test_grasp_latency_per_method(shared_client: TestClient) -> None:
+    def count(route: str, method: str) -> float:
+        text = shared_client.get("/metrics").text
+        key = f'grasp_query_duration_seconds_count{{method="{method}",route="{route}"}}'
+        found = [line for line in text.splitlines() if line.startswith(key)]
+        return float(found[0].split()[-1]) if found else 0.0
+
+    before = {m: count(r, m) for r, m in
+              (("/grasp", "table"), ("/grasp", "optimal"), ("/grasp/batch", "batch"))}  # fmt: skip
+    shared_client.post("/grasp", json={"height": 0.03, "width": 0.04})
+    shared_client.post("/grasp", json={"height": 0.03, "width": 0.04, "method": "optimal"})
+    shared_client.post("/grasp/batch", json={"items": [{"height": 0.03, "width": 0.04}]})
+    assert count("/grasp", "table") == before["table"] + 1
+    assert count("/grasp", "optimal") == before["optimal"] + 1
+    assert count("/grasp/batch", "batch") == before["batch"] + 1
+
+
 def test_openapi_documents_the_error_schema(shared_client: TestClient) -> None:
     spec = shared_client.get("/openapi.json").json()
     assert set(spec["components"]["schemas"]["ErrorBody"]["properties"]) >= {

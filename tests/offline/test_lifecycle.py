@@ -4,6 +4,7 @@ quickly and quietly when cancelled, and it leaves no process behind when killed.
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import signal
 import subprocess
@@ -240,7 +241,7 @@ def test_pool_workers_do_not_inherit_the_builds_signal_handlers() -> None:
 def builder(url: str) -> Iterator[subprocess.Popen[str]]:
     """``python -m offline build`` on the paper's 1 mm grid, two workers (a sweep of seconds);
     whatever a failing test leaves of it is killed."""
-    env = {**os.environ, "GRASP_DATABASE_URL": url}
+    env = {**os.environ, "GRASP_DATABASE_URL": url, "GRASP_LOG_FORMAT": "json"}
     proc = subprocess.Popen(
         [sys.executable, "-m", "offline", "build", "--workers", "2"],
         cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -278,8 +279,20 @@ def _alive(pid: int) -> bool:
     return _state(pid) not in (None, "Z", "X")
 
 
+def _ignores_sigterm(pid: int) -> bool:
+    """The worker's initializer has run: it ignores SIGTERM only after asking to die with
+    its parent, so a worker stopped before that would outlive a SIGKILLed builder."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    ignored = next(line for line in status.splitlines() if line.startswith("SigIgn:"))
+    return bool(int(ignored.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
+
+
 def _sweeping_workers(proc: subprocess.Popen[str]) -> list[int]:
     workers = wait_for(lambda: len(kids := _children(proc.pid)) >= 2 and kids, timeout=120)
+    wait_for(lambda: all(_ignores_sigterm(w) for w in workers), timeout=60)
     assert proc.poll() is None
     return workers  # type: ignore[no-any-return]
 
@@ -294,7 +307,8 @@ def test_sigterm_to_the_build_ends_it_cancelled_quietly_with_its_workers(
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 4, err
     assert "Traceback" not in err, err
-    assert "build cancelled: stopped by SIGTERM" in err
+    (cancelled,) = [line for line in map(json.loads, err.splitlines()) if "reason" in line]
+    assert (cancelled["msg"], cancelled["reason"]) == ("build cancelled", "stopped by SIGTERM")
     wait_for(lambda: not any(_alive(w) for w in workers), timeout=30)
     with _factory(url)() as session:
         (job,) = repository.recent_jobs(session, HAND, 5)

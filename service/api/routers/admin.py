@@ -54,7 +54,7 @@ def _check_bounds(body: RebuildRequest) -> None:
     "/rebuild",
     status_code=202,
     response_model=JobOut,
-    responses=error_responses(409, 422),
+    responses=error_responses(400, 409, 422),
     summary="Start a build in a separate process; 409 while one is queued or running",
 )
 def rebuild(state: StateDep, body: RebuildRequest | None = None) -> dict[str, Any]:

@@ -1,43 +1,44 @@
 """``POST /grasp`` and ``POST /grasp/batch``.
 
-The table route is ``async``: its work is ~35 µs of compiled solver and dictionary building,
-less than the framework's own per-request cost, and a hop to the threadpool would cost more
-than the work itself (it halves throughput). Most table queries never reach this route:
-:mod:`service.api.fastlane` answers them with the same functions before FastAPI's machinery.
-The optimal search (~10 ms) and batches (up to ``GRASP_BATCH_LIMIT`` objects) run in the
-threadpool.
+Both read their raw body and validate it with pydantic's JSON parser (``model_validate_json``):
+FastAPI's own body handling (``json.loads``, then validation of the Python objects) costs
+about as much as a whole table query. OpenAPI documents the same models (``openapi_extra``).
+A table query (~20 µs of compiled solver; where its row just misses validity, a short climb of
+~0.5 ms) is answered on the event loop; what takes longer, the full search where the climb is
+not enough, an optimal search and every batch, runs on a worker thread
+(:meth:`AppState.run_heavy`), whose kernels release the GIL.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from functools import partial
 
-import pydantic_core
 from fastapi import APIRouter, Request
-from fastapi.concurrency import run_in_threadpool
-from pydantic import ValidationError
 from starlette.responses import Response
 
-from service.api.errors import ApiError, error_responses, item_error
+from service.api.errors import error_responses, parse_json_body
+from service.api.examples import request_body
+from service.api.metrics import QUERY_METHOD
 from service.api.query import (
-    grasp_batch,
+    answer_batch,
     grasp_optimal,
     hand_context,
     pose_of,
     resolve_hand,
+    searched,
+    table_answer,
     table_query,
 )
 from service.api.schemas import GraspAnswer, GraspBatchRequest, GraspBatchResponse, GraspRequest
 from service.api.state import AppState
+from service.core.answer import answer_json
 from service.core.quality import QualityParams
 
 router = APIRouter(tags=["grasp"])
 
 
-def _json(content: Any) -> Response:
-    return Response(
-        pydantic_core.to_json(content, inf_nan_mode="null"), media_type="application/json"
-    )
+def _json(payload: bytes) -> Response:
+    return Response(payload, media_type="application/json")
 
 
 @router.post(
@@ -45,55 +46,52 @@ def _json(content: Any) -> Response:
     response_model=GraspAnswer,
     responses=error_responses(400, 422, 503),
     summary="Grasp configuration for one object",
+    openapi_extra=request_body(GraspRequest),
 )
-async def grasp(body: GraspRequest, request: Request) -> Response:
+async def grasp(request: Request) -> Response:
     state: AppState = request.app.state.grasp
+    body = parse_json_body(GraspRequest, await request.body(), request.headers.get("content-type"))
+    request.scope[QUERY_METHOD] = body.method
     if body.method == "optimal":
         state.require_kernels()
         hand = resolve_hand(body.hand, state.settings.default_hand)
         served = state.served(hand)
         quality = served.quality if served is not None else QualityParams()
-        answer = await run_in_threadpool(
-            grasp_optimal, hand_context(hand), served, body.height, body.width, pose_of(body),
-            quality,
-        )  # fmt: skip
+        context, pose = hand_context(hand), pose_of(body)
+        answer = await state.run_heavy(
+            lambda: grasp_optimal(context, served, body.height, body.width, pose, quality)
+        )
     else:
-        answer = table_query(state, body)  # see service.api.fastlane for the usual path
-    return _json(answer)
-
-
-def _validate_item(raw: Any) -> GraspRequest:
-    try:
-        return GraspRequest.model_validate(raw)
-    except ValidationError as exc:
-        body = item_error(exc.errors())
-        raise ApiError(422, body["error"], body["message"], body["field"]) from None
+        query = table_query(state, body)
+        if query.needs_search:
+            query = await state.run_heavy(lambda: searched(query))
+        answer = table_answer(query)
+    return _json(answer_json(answer))
 
 
 @router.post(
     "/grasp/batch",
     response_model=GraspBatchResponse,
-    responses=error_responses(400, 413, 422),
+    responses=error_responses(400, 413, 422, 503),
     summary="Grasp configurations for many objects, one result or error per item",
+    openapi_extra=request_body(GraspBatchRequest),
 )
-async def grasp_many(body: GraspBatchRequest, request: Request) -> Response:
+async def grasp_many(request: Request) -> Response:
     state: AppState = request.app.state.grasp
+    request.scope[QUERY_METHOD] = "batch"
     state.require_kernels()
-    limit = state.settings.batch_limit
-    if len(body.items) > limit:
-        raise ApiError(
-            413,
-            "too_many_items",
-            f"a batch holds at most {limit} items (GRASP_BATCH_LIMIT), got {len(body.items)}",
-            "items",
-        )
-    results = await run_in_threadpool(
-        grasp_batch,
-        body.items,
-        default_hand=state.settings.default_hand,
+    body = await request.body()
+    content_type = request.headers.get("content-type")
+    settings = state.settings
+    work = partial(
+        answer_batch,
+        body,
+        content_type,
+        limit=settings.batch_limit,
+        default_hand=settings.default_hand,
         served_for=state.served,
         no_table=state.no_table,
-        validate=_validate_item,
+        threads=state.heavy_threads(),
     )
-    succeeded = sum(1 for r in results if r["status"] == 200)
-    return _json({"count": len(results), "succeeded": succeeded, "results": results})
+    payload = await state.run_heavy(work)
+    return _json(payload)

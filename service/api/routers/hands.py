@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Path
 from starlette.responses import Response
 
 from service.api.deps import StateDep
@@ -49,8 +49,11 @@ def list_hands(state: StateDep) -> list[dict[str, Any]]:
     return out
 
 
-@router.get("/{name}", response_model=HandDetail, responses=error_responses(404))
-def get_hand(name: str, state: StateDep) -> dict[str, Any]:
+HandName = Annotated[str, Path(max_length=64, description="a hand's name (GET /hands)")]
+
+
+@router.get("/{name}", response_model=HandDetail, responses=error_responses(404, 422))
+def get_hand(name: HandName, state: StateDep) -> dict[str, Any]:
     ctx = _context(name)
     data = ctx.model.as_dict()
     data["actuated_joints"] = ctx.joint_names
@@ -63,8 +66,8 @@ def get_hand(name: str, state: StateDep) -> dict[str, Any]:
     response_class=Response,
     responses={
         200: {"content": {"application/xml": {"schema": {"type": "string"}}}},
-        **error_responses(404),
+        **error_responses(404, 422),
     },
 )
-def get_urdf(name: str) -> Response:
+def get_urdf(name: HandName) -> Response:
     return Response(urdf_from_hand(_context(name).model), media_type="application/xml")

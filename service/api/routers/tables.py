@@ -40,7 +40,7 @@ def _is_active(session: SessionDep, table_set: TableSet) -> bool:
     return repository.active_version(session, table_set.hand) == table_set.version
 
 
-@router.get("", response_model=list[TableSetSummary])
+@router.get("", response_model=list[TableSetSummary], responses=error_responses(422))
 def list_tables(
     session: SessionDep,
     hand: Annotated[str | None, Query(max_length=64, description="only this hand's")] = None,
