@@ -116,6 +116,7 @@ def main() -> None:
             stop.set()
             for p in heavy:
                 p.join(timeout=300)
+            failed = [p.exitcode for p in heavy if p.exitcode != 0]
         finally:
             server.send_signal(signal.SIGTERM)
             server.wait(timeout=30)
@@ -135,6 +136,10 @@ def main() -> None:
     lat = sorted(loaded)
     p99, worst = lat[int(len(lat) * 0.99)] * 1e3, lat[-1] * 1e3
     print(f"  target p99 < 50 ms: {p99:.1f} ms; max < 250 ms: {worst:.1f} ms")
+    if failed or not batches or not optimal:
+        raise SystemExit(f"no load measured: heavy clients exited {failed}, {batches} batches")
+    if p99 >= 50 or worst >= 250:
+        raise SystemExit("target missed")
 
 
 if __name__ == "__main__":

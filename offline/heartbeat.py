@@ -33,6 +33,10 @@ _ENDED_ELSEWHERE = (JobState.CANCELLED.value, JobState.FAILED.value)
 class BuildCancelled(Exception):
     """The build was asked to stop (SIGTERM, Ctrl-C, or its job was ended elsewhere)."""
 
+    # Raised by a signal handler in the middle of a log write, it must still end the build
+    # (service.logs.UninterruptedStreamHandler re-raises it instead of reporting it).
+    interrupts_logging = True
+
 
 class Heartbeat:
     """``with Heartbeat(factory, job_id) as beat:`` runs the build; ``beat(progress, phase)``

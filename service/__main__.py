@@ -30,7 +30,7 @@ def main() -> None:
     if settings.workers == 1:
         from service.api.app import create_app
 
-        uvicorn.run(create_app(settings), **common)  # type: ignore[arg-type]
+        uvicorn.run(create_app(settings, tune=True), **common)  # type: ignore[arg-type]
         return
     from service.core.warmup import warm_kernels
     from service.store import db

@@ -13,7 +13,6 @@ import contextlib
 import json
 import logging
 import os
-import signal
 import sys
 import warnings
 from datetime import UTC, datetime
@@ -122,25 +121,24 @@ class OneTracebackPerException(logging.Filter):
 
 
 class UninterruptedStreamHandler(logging.StreamHandler[TextIO]):
-    """A stream handler that holds SIGTERM and SIGINT while it writes a record.
+    """A stream handler that lets a cancellation raised during a write go through.
 
-    Why: the builder's SIGTERM handler raises ``BuildCancelled`` (and Ctrl-C raises
-    ``KeyboardInterrupt``) wherever the main thread is. Raised inside ``emit``, logging's own
-    error handling would swallow it and print a "--- Logging error ---" traceback instead: the
-    cancel would be lost. Held, the signal arrives right after the write, outside ``emit``.
+    Why: the builder's SIGTERM handler raises ``BuildCancelled`` wherever the main thread is
+    (Python runs signal handlers there, whichever thread the signal reached, so masking the
+    signal around the write cannot hold it). Raised inside ``emit``, logging's own error
+    handling would swallow it and print a "--- Logging error ---" traceback: the cancel would
+    be lost. Exceptions whose class sets ``interrupts_logging`` are re-raised instead, after
+    ending the line the write may have left unfinished.
     """
 
-    HELD = frozenset({signal.SIGTERM, signal.SIGINT})
-
-    def emit(self, record: logging.LogRecord) -> None:
-        if not hasattr(signal, "pthread_sigmask"):  # not on Windows: write as usual
-            super().emit(record)
-            return
-        held = signal.pthread_sigmask(signal.SIG_BLOCK, self.HELD)
-        try:
-            super().emit(record)
-        finally:
-            signal.pthread_sigmask(signal.SIG_SETMASK, held)
+    def handleError(self, record: logging.LogRecord) -> None:
+        error = sys.exc_info()[1]
+        if getattr(error, "interrupts_logging", False):
+            with contextlib.suppress(Exception):
+                self.stream.write(self.terminator)
+                self.flush()
+            raise error  # type: ignore[misc]
+        super().handleError(record)
 
 
 def formatter(fmt: LogFormat) -> logging.Formatter:

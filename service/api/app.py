@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from functools import partial
 
 from fastapi import FastAPI
 from fastapi.concurrency import run_in_threadpool
@@ -16,11 +17,11 @@ from fastapi.concurrency import run_in_threadpool
 from service.api import errors
 from service.api.docs import install_docs
 from service.api.examples import install_openapi
-from service.api.logs import configure_logging
 from service.api.metrics import Metrics, MetricsMiddleware
 from service.api.routers import admin, grasp, hands, ops, tables
 from service.api.schemas import GraspBatchRequest, GraspRequest
 from service.api.state import AppState
+from service.logs import configure_logging
 from service.settings import Settings, get_settings
 
 DESCRIPTION = """\
@@ -35,14 +36,15 @@ Every error answers `{"error": code, "message": sentence, "field": name | null}`
 """
 
 
-def create_app(settings: Settings | None = None) -> FastAPI:
-    """The service's FastAPI app, configured by ``settings`` (default: the environment)."""
+def create_app(settings: Settings | None = None, *, tune: bool = False) -> FastAPI:
+    """The service's FastAPI app, configured by ``settings`` (default: the environment);
+    ``tune``: it is the process's server (``python -m service``), see ``AppState.start``."""
     settings = settings or get_settings()
     metrics = Metrics()
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        state = await run_in_threadpool(AppState.start, settings, metrics)
+        state = await run_in_threadpool(partial(AppState.start, settings, metrics, tune=tune))
         app.state.grasp = state
         try:
             yield
@@ -71,4 +73,4 @@ def app_from_environment() -> FastAPI:
     """Factory for ``uvicorn --factory``: settings and log format from the environment."""
     settings = get_settings()
     configure_logging(settings.log_level, settings.log_format)
-    return create_app(settings)
+    return create_app(settings, tune=True)

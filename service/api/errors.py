@@ -81,7 +81,9 @@ class ErrorBody(BaseModel):
     message: str = Field(description="a sentence naming the field and the reason")
     field: str | None = Field(None, description="the request field at fault, dotted")
     details: list[ErrorDetail] | None = Field(
-        None, description="every problem, when validation found more than one"
+        None,
+        description="every problem, when validation found more than one",
+        exclude_if=lambda value: value is None,  # absent, as in every other error body
     )
 
 
@@ -262,12 +264,13 @@ def item_error(errors: Sequence[Mapping[str, Any]]) -> ApiError:
 # --- bodies read by the route itself ---------------------------------------------------------
 
 Body = TypeVar("Body", bound=BaseModel)
+UTF8_BOM = b"\xef\xbb\xbf"  # Python's JSON parser, which FastAPI uses, skips it too
 
 
 def _is_json(content_type: str | None) -> bool:
-    """As FastAPI decides: no Content-Type, ``application/json`` or ``application/*+json``."""
+    """As FastAPI decides: ``application/json`` or ``application/*+json``."""
     if content_type is None:
-        return True
+        return False
     kind = content_type.split(";", 1)[0].strip().lower()
     return kind == "application/json" or (
         kind.startswith("application/") and kind.endswith("+json")
@@ -277,12 +280,12 @@ def _is_json(content_type: str | None) -> bool:
 def parse_json_body(model: type[Body], body: bytes, content_type: str | None) -> Body:
     """``body`` validated by ``model`` with pydantic's JSON parser, errors as FastAPI's
     handlers would answer them (an empty body is a missing one)."""
+    if not body:
+        raise ApiError(422, "invalid_body", "the body is required: a JSON object")
     if not _is_json(content_type):
         raise ApiError(400, "invalid_json", NOT_JSON)
-    if not body.strip():
-        raise ApiError(422, "missing", "the body is required: a JSON object")
     try:
-        return model.model_validate_json(body)
+        return model.model_validate_json(body.removeprefix(UTF8_BOM))
     except ValidationError as exc:
         raise validation_failure(exc.errors()) from None
 

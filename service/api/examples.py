@@ -37,7 +37,7 @@ REQUESTS: dict[str, dict[str, Any]] = {
             },
         },
         "optimal": {
-            "summary": "By the full search (~10 ms)",
+            "summary": "By the full search (two searches of ~5 ms)",
             "value": {"height": 0.05, "width": 0.06, "method": "optimal"},
         },
     },

@@ -24,7 +24,7 @@ QUERY_METHOD = "grasp.method"
 
 BUILD_BUCKETS = (1.0, 2.0, 5.0, 10.0, 20.0, 30.0, 60.0, 120.0, 300.0, 600.0, 1800.0, 3600.0)
 
-# 50 µs .. 10 s: a table query is ~0.1 ms, an optimal search ~5 ms, a full batch ~1 s.
+# 50 µs .. 10 s: a table query is ~0.1 ms, an optimal search 5-10 ms, a full batch ~0.5 s.
 LATENCY_BUCKETS = (
     0.00005, 0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005, 0.01,
     0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0,
@@ -50,7 +50,7 @@ class Metrics:
         self.query_latency = Histogram(
             "grasp_query_duration_seconds",
             "Latency of grasp requests by route template and method (table, optimal, batch)",
-            ["route", "method"],
+            ["route", "grasp_method"],
             buckets=LATENCY_BUCKETS,
             registry=self.registry,
         )

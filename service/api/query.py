@@ -145,9 +145,10 @@ class TableQuery:
 
 
 def table_query(state: Any, request: GraspRequest) -> TableQuery:
-    """Region, surfaces and steps (ii)–(vii) for one object: one compiled call, ~20 µs; where
-    its row is not valid (~4% of sizes), the short climb too (~0.5 ms). On the event loop: a
-    hop to a worker thread costs more than either.
+    """Region, surfaces and steps (ii)–(vii) for one object: one compiled call (median 7 µs);
+    where its row is not valid (3.5% of sizes), the short climb too (median 0.3 ms, at most
+    1 ms; ``bench/bench_table_query.py``). On the event loop: in ``bench/bench_http.py`` a hop
+    to a worker thread for the climb cost more server time than the climb.
 
     ``state`` is the app's :class:`~service.api.state.AppState`. Raises ``warming_up``,
     ``unknown_hand``, ``no_table``, ``out_of_range``, or ``ungraspable`` outside the domain
@@ -177,8 +178,9 @@ def table_query(state: Any, request: GraspRequest) -> TableQuery:
 
 
 def searched(query: TableQuery) -> TableQuery:
-    """The query with the full search's row (off the event loop: up to ~10 ms)."""
-    start = np.asarray(query.start if query.start is not None else query.row)
+    """The query with the full search's row (0.2% of sizes, ~1 ms; off the event loop)."""
+    assert query.start is not None, "only a query whose climb missed needs the full search"
+    start = np.asarray(query.start)
     row = search_configuration(query.served.table, query.height, query.width, start)
     return replace(query, row=row.tolist(), needs_search=False)
 
@@ -209,7 +211,7 @@ def grasp_optimal(
 ) -> GraspAnswer:
     """One object by the full search (steps i + viii), cold and, where the active table covers
     the size, also from its P_T-C (the better is kept; the answer names that table set);
-    ~10 ms, run it off the event loop."""
+    ~5 ms per search (``bench/bench_core.py``), run it off the event loop."""
     for name, value in (("height", h), ("width", w)):
         if value > MAX_OPTIMAL_SIZE:
             raise ApiError(
@@ -348,10 +350,12 @@ def answer_batch(
     served_for: Callable[[str], ServedTable | None],
     no_table: Callable[[str], ApiError],
     threads: int = 1,
+    ready: Callable[[], None] = lambda: None,
 ) -> bytes:
-    """``POST /grasp/batch`` from its raw body to its JSON answer: parse, check, solve,
-    serialise, all of it off the event loop (a 10,000-item body is ~1 s of work)."""
+    """``POST /grasp/batch`` from its raw body to its JSON answer: parse, check (``ready``
+    raises when the kernels are not), solve, serialise, all of it off the event loop."""
     batch = parse_json_body(GraspBatchRequest, body, content_type)
+    ready()
     if len(batch.items) > limit:
         raise ApiError(
             413,

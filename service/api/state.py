@@ -58,15 +58,17 @@ class AppState:
         self._poller: threading.Thread | None = None
         self._late_loads: KernelLoadWatch | None = None
         self._heavy: CapacityLimiter | None = None
+        self._freeze_after_warm_up = False
 
     @classmethod
-    def start(cls, settings: Settings, metrics: Metrics) -> AppState:
-        # While heavy requests run Python on worker threads, the event loop waits for the GIL
-        # up to one switch interval each time it wants it back (5 ms by default, several
-        # times per request); 1 ms keeps a table answer's latency low beside them.
-        sys.setswitchinterval(SWITCH_INTERVAL)
+    def start(cls, settings: Settings, metrics: Metrics, *, tune: bool = False) -> AppState:
+        """With ``tune`` (the server process, not an app embedded in a test or a program of
+        its own) the process is tuned for serving: see :func:`tune_for_serving`."""
+        if tune:
+            tune_for_serving()
         db.upgrade_to_head(settings.database_url)
         state = cls(settings, db.make_engine(settings.database_url), metrics)
+        state._freeze_after_warm_up = tune
         state.runner.reap()
         state.tables.refresh()
         if settings.build_on_start:
@@ -131,10 +133,10 @@ class AppState:
             self.kernel_error = f"{type(exc).__name__}: {exc}"
             return
         self.metrics.kernel_warmup_seconds.set(seconds)
-        # Everything loaded so far (numba's compiled code, FastAPI, the tables) lives as long
-        # as the process: moved out of the collector's sight, a full collection during a
-        # 10,000-item batch no longer walks it (a batch took 1.3 s instead of 0.3 s).
-        gc.freeze()
+        if self._freeze_after_warm_up:
+            # Everything loaded so far (numba's compiled code, FastAPI, the tables) lives as
+            # long as the process: out of the collector's sight, no collection walks it again.
+            gc.freeze()
         self._late_loads = KernelLoadWatch(self.metrics.kernel_loads_after_ready.inc).start()
         self.kernels_ready.set()
         log.info("kernels ready", extra={"seconds": round(seconds, 3)})
@@ -209,6 +211,13 @@ class AppState:
             self._poller.join(timeout=10)
         self.runner.stop()
         self.engine.dispose()
+
+
+def tune_for_serving() -> None:
+    """Process-wide settings for a server: while heavy requests run Python on worker threads,
+    the event loop waits for the GIL up to one switch interval each time it wants it back
+    (5 ms by default); 1 ms keeps table answers quick beside them (bench/bench_load.py)."""
+    sys.setswitchinterval(SWITCH_INTERVAL)
 
 
 def _safe_url(settings: Settings) -> str:

@@ -259,8 +259,8 @@ def climb_configuration(
     table: GraspTable, height: float, width: float, row: FloatArray
 ) -> FloatArray:
     """The first refinement of one size whose table row (``table_configuration(refine=False)``)
-    is not valid: a short compiled climb from its P_T-C (≤ 120 solves, ~0.5 ms, 1.3 ms at
-    most over 2,000 random sizes); the row it ends on, valid or not."""
+    is not valid: a short compiled climb from its P_T-C (≤ 120 solves; median 0.3 ms, at most
+    1 ms in ``bench/bench_table_query.py``); the row it ends on, valid or not."""
     return _search_one(table, height, width, row, REFINE_SEARCH)
 
 
@@ -268,7 +268,8 @@ def search_configuration(
     table: GraspTable, height: float, width: float, row: FloatArray
 ) -> FloatArray:
     """The last refinement, where the climb did not reach validity: the full greedy search
-    from the table row's P_T-C (up to ~10 ms; run it off a serving loop)."""
+    from the table row's P_T-C (~1 ms from a table row, ~5 ms from step (i)'s start; run it
+    off a serving loop)."""
     return _search_one(table, height, width, row, SearchParams())
 
 

@@ -120,9 +120,27 @@ def test_non_json_body_is_400(
     check_error(r, 400, "invalid_json", None, words)
 
 
-def test_empty_body_is_named(shared_client: TestClient) -> None:
-    r = shared_client.post("/grasp", headers={"Content-Type": "application/json"})
-    assert r.status_code == 422 and r.json()["error"] in ("missing", "invalid_body")
+@pytest.mark.parametrize("path", ["/grasp", "/grasp/batch"])
+def test_empty_body_is_named(shared_client: TestClient, path: str) -> None:
+    r = shared_client.post(path, headers={"Content-Type": "application/json"})
+    check_error(r, 422, "invalid_body", None, "required")
+
+
+@pytest.mark.parametrize("path", ["/grasp", "/grasp/batch"])
+def test_a_body_without_content_type_is_400(shared_client: TestClient, path: str) -> None:
+    # As FastAPI's own body parsing answers its other routes: JSON must say it is JSON.
+    body = b'{"height": 0.03, "width": 0.04}' if path == "/grasp" else b'{"items": []}'
+    r = shared_client.post(path, content=body)
+    check_error(r, 400, "invalid_json", None, "Content-Type")
+
+
+def test_a_utf8_bom_is_accepted(shared_client: TestClient) -> None:
+    r = shared_client.post(
+        "/grasp",
+        content=b'\xef\xbb\xbf{"height": 0.03, "width": 0.04}',
+        headers={"Content-Type": "application/json"},
+    )
+    assert r.status_code == 200, r.text
 
 
 def test_several_problems_are_all_listed(shared_client: TestClient) -> None:

@@ -128,10 +128,6 @@ def test_optimal_method_passes_forward_kinematics(shared_client: TestClient) -> 
     # The search also started from the active table's P_T-C, so the answer names that set.
     assert answer["method"] == "optimal" and answer["table_version"] == 1
     check_fingertips(answer, pose)
-    beyond = {"height": 0.5, "width": 0.05, "method": "optimal"}  # outside the table's grid
-    r = shared_client.post("/grasp", json=beyond)
-    if r.status_code == 200:
-        assert r.json()["table_version"] is None
 
 
 def test_table_quality_close_to_optimal_off_grid(

@@ -9,9 +9,9 @@ import xml.etree.ElementTree as ET
 import pytest
 from fastapi.testclient import TestClient
 
-from service.api.logs import JsonFormatter
 from service.core.hand_model import load_hand
 from service.core.urdf import hand_from_urdf
+from service.logs import JsonFormatter
 from service.settings import Settings
 from tests.api.minibuild import HAND
 
@@ -93,7 +93,7 @@ def test_health_ready_and_metrics(shared_client: TestClient) -> None:
 def test_grasp_latency_per_method(shared_client: TestClient) -> None:
     def count(route: str, method: str) -> float:
         text = shared_client.get("/metrics").text
-        key = f'grasp_query_duration_seconds_count{{method="{method}",route="{route}"}}'
+        key = f'grasp_query_duration_seconds_count{{grasp_method="{method}",route="{route}"}}'
         found = [line for line in text.splitlines() if line.startswith(key)]
         return float(found[0].split()[-1]) if found else 0.0
 

@@ -152,3 +152,34 @@ def test_progress_is_logged_per_phase_per_step_and_when_due(
     progress(0.27, "swept 9/10", milestone=False)  # logged just now: skipped
     progress(0.8, "fitting")
     assert _logged(caplog) == [(0.24, "swept 8/10"), (0.8, "fitting")]
+
+
+def test_a_cancel_raised_during_a_log_write_ends_the_build(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    # As when SIGTERM's handler runs while the main thread is inside a log write.
+    import io
+    import logging
+
+    from offline.heartbeat import BuildCancelled
+    from service.logs import UninterruptedStreamHandler
+
+    class Interrupted(io.StringIO):
+        def write(self, text: str) -> int:
+            if text.startswith("{"):
+                raise BuildCancelled("stopped by SIGTERM")
+            return super().write(text)
+
+    stream = Interrupted()
+    handler = UninterruptedStreamHandler(stream)
+    logger = logging.getLogger("test.interrupted")
+    logger.addHandler(handler)
+    logger.propagate = False
+    handler.setFormatter(logging.Formatter('{"msg": "%(message)s"}'))
+    try:
+        with pytest.raises(BuildCancelled):
+            logger.warning("build progress")
+    finally:
+        logger.removeHandler(handler)
+    assert "Logging error" not in capsys.readouterr().err
+    assert stream.getvalue() == "\n"  # the cut line is ended; nothing else was written

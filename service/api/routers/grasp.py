@@ -78,8 +78,6 @@ async def grasp(request: Request) -> Response:
 )
 async def grasp_many(request: Request) -> Response:
     state: AppState = request.app.state.grasp
-    request.scope[QUERY_METHOD] = "batch"
-    state.require_kernels()
     body = await request.body()
     content_type = request.headers.get("content-type")
     settings = state.settings
@@ -92,6 +90,8 @@ async def grasp_many(request: Request) -> Response:
         served_for=state.served,
         no_table=state.no_table,
         threads=state.heavy_threads(),
+        ready=state.require_kernels,
     )
     payload = await state.run_heavy(work)
+    request.scope[QUERY_METHOD] = "batch"  # a parsed batch, as /grasp labels parsed queries
     return _json(payload)
