@@ -33,12 +33,12 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any, Literal, TypeVar
+from typing import Any, Literal
 
 import pydantic_core
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
-from pydantic import BaseModel, Field, ValidationError
+from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.responses import Response
 
@@ -259,35 +259,6 @@ def item_error(errors: Sequence[Mapping[str, Any]]) -> ApiError:
     first = errors[0]
     name = field_name(first.get("loc", ()))
     return ApiError(422, _code(name, first), _sentence(first, name, "the item"), name)
-
-
-# --- bodies read by the route itself ---------------------------------------------------------
-
-Body = TypeVar("Body", bound=BaseModel)
-UTF8_BOM = b"\xef\xbb\xbf"  # Python's JSON parser, which FastAPI uses, skips it too
-
-
-def _is_json(content_type: str | None) -> bool:
-    """As FastAPI decides: ``application/json`` or ``application/*+json``."""
-    if content_type is None:
-        return False
-    kind = content_type.split(";", 1)[0].strip().lower()
-    return kind == "application/json" or (
-        kind.startswith("application/") and kind.endswith("+json")
-    )
-
-
-def parse_json_body(model: type[Body], body: bytes, content_type: str | None) -> Body:
-    """``body`` validated by ``model`` with pydantic's JSON parser, errors as FastAPI's
-    handlers would answer them (an empty body is a missing one)."""
-    if not body:
-        raise ApiError(422, "invalid_body", "the body is required: a JSON object")
-    if not _is_json(content_type):
-        raise ApiError(400, "invalid_json", NOT_JSON)
-    try:
-        return model.model_validate_json(body.removeprefix(UTF8_BOM))
-    except ValidationError as exc:
-        raise validation_failure(exc.errors()) from None
 
 
 # --- handlers --------------------------------------------------------------------------------

@@ -4,20 +4,19 @@ Domain failures are :class:`~service.api.errors.ApiError` (single queries) or pe
 bodies (batches); the HTTP layer only serialises. Table queries read nothing but the
 in-memory :class:`~service.api.served.ServedTable` they are handed. What may take more than
 a fraction of a millisecond (a refinement, an optimal search, a batch) is a separate function,
-for the routes to run off the event loop.
+for the routes to run off the event loop; batches are :mod:`service.api.batch`'s.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-from pydantic import ValidationError
 
-from service.api.errors import ApiError, ErrorBody, item_error, parse_json_body
-from service.api.schemas import BATCH_RESULTS, BatchResult, GraspBatchRequest, GraspRequest
+from service.api.errors import ApiError
+from service.api.schemas import GraspRequest
 from service.api.served import HandContext, ServedTable, hand_context, shipped_hands
 from service.core import ik
 from service.core.answer import HEIGHT_TOL, GraspAnswer, Pose, answer_from_row, row_valid
@@ -25,12 +24,7 @@ from service.core.hand_model import FINGER_ROLES
 from service.core.lookup import OUTSIDE_DOMAIN, OUTSIDE_GRID
 from service.core.quality import QualityParams
 from service.core.solver import STATUS_TEXT
-from service.core.tables import (
-    climb_configuration,
-    optimal_with_table,
-    search_configuration,
-    table_configurations,
-)
+from service.core.tables import climb_configuration, optimal_with_table, search_configuration
 
 # The optimal search has no table grid to bound sizes; beyond 1 m no hand this service
 # ships reaches around an object, and the search would only spend its budget failing.
@@ -70,7 +64,7 @@ def out_of_range(served: ServedTable, h: float, w: float) -> ApiError:
     )
 
 
-def _ungraspable(h: float, w: float, why: str) -> ApiError:
+def ungraspable(h: float, w: float, why: str) -> ApiError:
     return ApiError(
         422,
         "ungraspable",
@@ -87,11 +81,11 @@ def outside_domain(served: ServedTable, h: float, w: float) -> ApiError:
             f"it lies outside the feasible domain of table set {served.version} (near width "
             f"{_m(w)} the graspable heights are {_m(span[0])} to {_m(span[1])})"
         )
-    return _ungraspable(h, w, why)
+    return ungraspable(h, w, why)
 
 
 def no_region(served: ServedTable, h: float, w: float) -> ApiError:
-    return _ungraspable(h, w, f"no fitted region of table set {served.version} covers it")
+    return ungraspable(h, w, f"no fitted region of table set {served.version} covers it")
 
 
 def invalid_reason(hand: HandContext, row: Sequence[float], h: float) -> str:
@@ -189,7 +183,7 @@ def table_answer(query: TableQuery) -> GraspAnswer:
     """The answer of a table query; ``ungraspable`` if its row is not valid."""
     served, h, w, row = query.served, query.height, query.width, query.row
     if not row_valid(row, h):
-        raise _ungraspable(h, w, invalid_reason(served.hand, row, h))
+        raise ungraspable(h, w, invalid_reason(served.hand, row, h))
     hand = served.hand
     return answer_from_row(
         row, h, w, hand=hand.name, root_link=hand.model.root_link, joint_names=hand.joint_names,
@@ -222,7 +216,7 @@ def grasp_optimal(
     configs = optimal_with_table(table, hand.name, [h], [w], quality)
     row = configs.rows[0].tolist()
     if not row_valid(row, h):
-        raise _ungraspable(h, w, invalid_reason(hand, row, h))
+        raise ungraspable(h, w, invalid_reason(hand, row, h))
     return answer_from_row(
         row, h, w, hand=hand.name, root_link=hand.model.root_link, joint_names=hand.joint_names,
         method="optimal", table_version=None if table is None else table.version,
@@ -230,150 +224,9 @@ def grasp_optimal(
     )  # fmt: skip
 
 
-# --- batches ---------------------------------------------------------------------------------
-
-# A result as (item index, status, its JSON by the BatchResult schema). Each answer is
-# serialised as soon as it is built: 10,000 answers kept as dicts (a million containers) would
-# make the collector walk them all, holding the GIL (and the event loop) for ~0.2 s.
-Serialised = tuple[int, int, bytes]
-
-
-def _result(result: BatchResult) -> Serialised:
-    return result["index"], result["status"], BATCH_RESULTS.item.dump_json(result)
-
-
-def _fail(index: int, exc: ApiError) -> Serialised:
-    error = ErrorBody.model_validate(exc.body())
-    return _result({"index": index, "status": exc.status, "answer": None, "error": error})
-
-
-def grasp_table_batch(
-    served: ServedTable, indices: list[int], requests: Sequence[GraspRequest], threads: int = 1
-) -> list[Serialised]:
-    """Table answers for many objects of one hand: one vectorised solve for all of them."""
-    table = served.table
-    h = np.array([r.height for r in requests], dtype=float)
-    w = np.array([r.width for r in requests], dtype=float)
-    out: list[Serialised | None] = [None] * len(requests)
-    where = table.locate_many(h, w)
-    in_grid = where.in_grid
-    feasible = where.feasible & in_grid
-    region = where.region
-    go = feasible & (region >= 0)
-    for k in np.flatnonzero(~go).tolist():
-        hk, wk = float(h[k]), float(w[k])
-        exc = (
-            out_of_range(served, hk, wk) if not in_grid[k]
-            else outside_domain(served, hk, wk) if not feasible[k]
-            else no_region(served, hk, wk)
-        )  # fmt: skip
-        out[k] = _fail(indices[k], exc)
-    todo = np.flatnonzero(go)
-    if todo.size:
-        configs, _ = table_configurations(table, h[todo], w[todo], threads=threads)
-        rows = configs.rows
-        hand = served.hand
-        for k, r in zip(todo.tolist(), range(rows.shape[0]), strict=True):
-            row = rows[r].tolist()
-            hk, wk = float(h[k]), float(w[k])
-            if not row_valid(row, hk):
-                out[k] = _fail(indices[k], _ungraspable(hk, wk, invalid_reason(hand, row, hk)))
-                continue
-            answer = answer_from_row(
-                row, hk, wk, hand=hand.name, root_link=hand.model.root_link,
-                joint_names=hand.joint_names, method="table", table_version=served.version,
-                region=int(region[k]), world_from_object=pose_of(requests[k]),
-            )  # fmt: skip
-            out[k] = _result({"index": indices[k], "status": 200, "answer": answer, "error": None})
-    return [item for item in out if item is not None]
-
-
-def _item(raw: Any) -> GraspRequest:
-    try:
-        return GraspRequest.model_validate(raw)
-    except ValidationError as exc:
-        raise item_error(exc.errors()) from None
-
-
-def grasp_batch(
-    items: Sequence[Any],
-    *,
-    default_hand: str,
-    served_for: Callable[[str], ServedTable | None],
-    no_table: Callable[[str], ApiError],
-    threads: int = 1,
-) -> list[Serialised]:
-    """Validate every item, group the good ones by hand, answer each group in one solve;
-    the serialised results in item order."""
-    results: list[Serialised] = []
-    groups: dict[str, tuple[list[int], list[GraspRequest]]] = {}
-    for index, raw in enumerate(items):
-        try:
-            request = _item(raw)
-            hand = resolve_hand(request.hand, default_hand)
-            if request.method != "table":
-                raise ApiError(
-                    422, "invalid_value", "method must be 'table' in a batch; "
-                    "POST /grasp answers 'optimal' for one object", "method",
-                )  # fmt: skip
-        except ApiError as exc:
-            results.append(_fail(index, exc))
-            continue
-        ids, reqs = groups.setdefault(hand, ([], []))
-        ids.append(index)
-        reqs.append(request)
-    for hand, (ids, reqs) in groups.items():
-        served = served_for(hand)
-        if served is None:
-            missing = no_table(hand)
-            results.extend(_fail(i, missing) for i in ids)
-        else:
-            results.extend(grasp_table_batch(served, ids, reqs, threads))
-    results.sort(key=lambda item: item[0])
-    return results
-
-
-def batch_json(results: list[Serialised]) -> bytes:
-    """The batch answer (``GraspBatchResponse``): its envelope by the schema around the
-    serialised results."""
-    succeeded = sum(1 for _, status, _ in results if status == 200)
-    empty = BATCH_RESULTS.envelope(len(results), succeeded)  # b'{..."results":[]}'
-    return empty[:-2] + b",".join(payload for *_, payload in results) + empty[-2:]
-
-
-def answer_batch(
-    body: bytes,
-    content_type: str | None,
-    *,
-    limit: int,
-    default_hand: str,
-    served_for: Callable[[str], ServedTable | None],
-    no_table: Callable[[str], ApiError],
-    threads: int = 1,
-    ready: Callable[[], None] = lambda: None,
-) -> bytes:
-    """``POST /grasp/batch`` from its raw body to its JSON answer: parse, check (``ready``
-    raises when the kernels are not), solve, serialise, all of it off the event loop."""
-    batch = parse_json_body(GraspBatchRequest, body, content_type)
-    ready()
-    if len(batch.items) > limit:
-        raise ApiError(
-            413,
-            "too_many_items",
-            f"a batch holds at most {limit} items (GRASP_BATCH_LIMIT), got {len(batch.items)}",
-            "items",
-        )
-    results = grasp_batch(
-        batch.items, default_hand=default_hand, served_for=served_for, no_table=no_table,
-        threads=threads,
-    )  # fmt: skip
-    return batch_json(results)
-
-
 __all__ = [
     "MAX_OPTIMAL_SIZE",
     "TableQuery",
-    "answer_batch",
     "grasp_optimal",
     "hand_context",
     "resolve_hand",

@@ -16,11 +16,12 @@ from functools import partial
 from fastapi import APIRouter, Request
 from starlette.responses import Response
 
-from service.api.errors import error_responses, parse_json_body
+from service.api.batch import answer_batch
+from service.api.body import parse_json_body
+from service.api.errors import error_responses
 from service.api.examples import request_body
 from service.api.metrics import QUERY_METHOD
 from service.api.query import (
-    answer_batch,
     grasp_optimal,
     hand_context,
     pose_of,
