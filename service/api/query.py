@@ -3,8 +3,8 @@
 Domain failures are :class:`~service.api.errors.ApiError` (single queries) or per-item error
 bodies (batches); the HTTP layer only serialises. Table queries read nothing but the
 in-memory :class:`~service.api.served.ServedTable` they are handed. What may take more than
-a fraction of a millisecond (a refinement, an optimal search, a batch) is a separate function,
-for the routes to run off the event loop; batches are :mod:`service.api.batch`'s.
+a millisecond (the full search after a climb, an optimal search) is a separate function, for
+the routes to run off the event loop; batches are :mod:`service.api.batch`'s.
 """
 
 from __future__ import annotations
@@ -126,16 +126,19 @@ def pose_of(request: GraspRequest) -> Pose | None:
 class TableQuery:
     """One object's table row. Where the surfaces' P_T-C just misses validity the row is
     refined: first by a short climb, in :func:`table_query`; where that is not enough,
-    ``needs_search`` is set and :func:`searched` runs the full search from the table's P_T-C."""
+    ``start`` keeps the table's row and :func:`searched` runs the full search from it."""
 
     served: ServedTable
     height: float
     width: float
     region: int
     row: list[float]
-    needs_search: bool
     pose: Pose | None
-    start: list[float] | None = None  # the table's row the full search starts from
+    start: list[float] | None = None
+
+    @property
+    def needs_search(self) -> bool:
+        return self.start is not None
 
 
 def table_query(state: Any, request: GraspRequest) -> TableQuery:
@@ -164,11 +167,11 @@ def table_query(state: Any, request: GraspRequest) -> TableQuery:
     pose = pose_of(request)
     row = solved.tolist()
     if row_valid(row, h):
-        return TableQuery(served, h, w, region, row, False, pose)
+        return TableQuery(served, h, w, region, row, pose)
     climbed = climb_configuration(served.table, h, w, solved).tolist()
     if row_valid(climbed, h):
-        return TableQuery(served, h, w, region, climbed, False, pose)
-    return TableQuery(served, h, w, region, climbed, True, pose, start=row)
+        return TableQuery(served, h, w, region, climbed, pose)
+    return TableQuery(served, h, w, region, climbed, pose, start=row)
 
 
 def searched(query: TableQuery) -> TableQuery:
@@ -176,7 +179,7 @@ def searched(query: TableQuery) -> TableQuery:
     assert query.start is not None, "only a query whose climb missed needs the full search"
     start = np.asarray(query.start)
     row = search_configuration(query.served.table, query.height, query.width, start)
-    return replace(query, row=row.tolist(), needs_search=False)
+    return replace(query, row=row.tolist(), start=None)
 
 
 def table_answer(query: TableQuery) -> GraspAnswer:

@@ -44,7 +44,9 @@ SWITCH_INTERVAL = 0.001  # s
 
 
 class AppState:
-    def __init__(self, settings: Settings, engine: Engine, metrics: Metrics) -> None:
+    def __init__(
+        self, settings: Settings, engine: Engine, metrics: Metrics, *, tune: bool = False
+    ) -> None:
         self.settings = settings
         self.engine = engine
         self.factory: sessionmaker[Session] = db.make_session_factory(engine)
@@ -58,7 +60,7 @@ class AppState:
         self._poller: threading.Thread | None = None
         self._late_loads: KernelLoadWatch | None = None
         self._heavy: CapacityLimiter | None = None
-        self._freeze_after_warm_up = False
+        self._tune = tune
 
     @classmethod
     def start(cls, settings: Settings, metrics: Metrics, *, tune: bool = False) -> AppState:
@@ -67,8 +69,7 @@ class AppState:
         if tune:
             tune_for_serving()
         db.upgrade_to_head(settings.database_url)
-        state = cls(settings, db.make_engine(settings.database_url), metrics)
-        state._freeze_after_warm_up = tune
+        state = cls(settings, db.make_engine(settings.database_url), metrics, tune=tune)
         state.runner.reap()
         state.tables.refresh()
         if settings.build_on_start:
@@ -133,7 +134,7 @@ class AppState:
             self.kernel_error = f"{type(exc).__name__}: {exc}"
             return
         self.metrics.kernel_warmup_seconds.set(seconds)
-        if self._freeze_after_warm_up:
+        if self._tune:
             # Everything loaded so far (numba's compiled code, FastAPI, the tables) lives as
             # long as the process: out of the collector's sight, no collection walks it again.
             gc.freeze()

@@ -241,16 +241,15 @@ def table_configurations(
 
 
 def table_configuration(
-    table: GraspTable, height: float, width: float, refine: bool = True
+    table: GraspTable, height: float, width: float
 ) -> tuple[FloatArray, int, bool]:
     """:func:`table_configurations` for one size, without the batch's array handling:
-    (the solver row (ROW,), the region or -1, whether it was refined or, without ``refine``,
-    needs refining: see :func:`climb_configuration`)."""
+    (the solver row (ROW,), the region or -1, whether it was refined)."""
     h = np.array([float(height)])
     w = np.array([float(width)])
     out, regions, valid = _solve(table, h, w)
     refined = bool(not valid[0] and regions[0] >= 0)
-    if refined and refine:
+    if refined:
         _refine(table, h, w, out, np.array([0]))
     return out[0], int(regions[0]), refined
 
@@ -258,8 +257,8 @@ def table_configuration(
 def climb_configuration(
     table: GraspTable, height: float, width: float, row: FloatArray
 ) -> FloatArray:
-    """The first refinement of one size whose table row (``table_configuration(refine=False)``)
-    is not valid: a short compiled climb from its P_T-C (≤ 120 solves; median 0.3 ms, at most
+    """The first refinement of one size whose table row (:meth:`GraspTable.solve_one`) is
+    not valid: a short compiled climb from its P_T-C (≤ 120 solves; median 0.3 ms, at most
     1 ms in ``bench/bench_table_query.py``); the row it ends on, valid or not."""
     return _search_one(table, height, width, row, REFINE_SEARCH)
 
@@ -276,12 +275,17 @@ def search_configuration(
 def _search_one(
     table: GraspTable, height: float, width: float, row: FloatArray, search: SearchParams
 ) -> FloatArray:
-    quality = QualityParams.from_dict(table.quality)
     start = np.asarray(row, dtype=float)[REF : REF + 3].reshape(1, 3)
-    found = optimal_configurations(
-        table.hand, [float(height)], [float(width)], quality, search, starts=start
-    ).configurations
+    found = _search_from(table, np.array([float(height)]), np.array([float(width)]), start, search)
     return np.asarray(found.rows[0])
+
+
+def _search_from(
+    table: GraspTable, h: FloatArray, w: FloatArray, starts: FloatArray, search: SearchParams
+) -> Configurations:
+    """The greedy search of step (viii) for each size from its own start P_T-C."""
+    quality = QualityParams.from_dict(table.quality)
+    return optimal_configurations(table.hand, h, w, quality, search, starts=starts).configurations
 
 
 def _solve(
@@ -322,12 +326,9 @@ def _solve_into(
 def _refine(table: GraspTable, h: FloatArray, w: FloatArray, out: FloatArray, idx: Any) -> None:
     """Rows ``idx`` of ``out``: a short climb from their P_T-C first; where that is not
     enough, the full greedy search from the same start."""
-    quality = QualityParams.from_dict(table.quality)
     starts = out[idx, REF : REF + 3].copy()
     for search in (REFINE_SEARCH, SearchParams()):
-        better = optimal_configurations(
-            table.hand, h[idx], w[idx], quality, search, starts=starts
-        ).configurations
+        better = _search_from(table, h[idx], w[idx], starts, search)
         out[idx] = better.rows
         idx = idx[~better.valid]
         starts = starts[~better.valid]

@@ -3,10 +3,10 @@
 Both read their raw body and validate it with pydantic's JSON parser (``model_validate_json``):
 FastAPI's own body handling (``json.loads``, then validation of the Python objects) costs
 about as much as a whole table query. OpenAPI documents the same models (``openapi_extra``).
-A table query (~20 µs of compiled solver; where its row just misses validity, a short climb of
-~0.5 ms) is answered on the event loop; what takes longer, the full search where the climb is
-not enough, an optimal search and every batch, runs on a worker thread
-(:meth:`AppState.run_heavy`), whose kernels release the GIL.
+A table query (one compiled call; where its row just misses validity, a short climb, median
+0.3 ms in ``bench/bench_table_query.py``) is answered on the event loop; what takes longer, the
+full search where the climb is not enough, an optimal search and every batch, runs on a worker
+thread (:meth:`AppState.run_heavy`), whose kernels release the GIL.
 """
 
 from __future__ import annotations
