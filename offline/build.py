@@ -25,7 +25,7 @@ from offline.progress import ProgressLog
 from offline.sweep import SweepResult, sweep
 from offline.validate import grid_stats, off_grid_stats
 from service.core import ik
-from service.core.hand_model import load_hand
+from service.core.hand_model import HandModel
 from service.core.quality import QualityParams
 from service.core.search import SearchParams
 from service.core.tables import GraspTable, RegionFit
@@ -90,7 +90,7 @@ class BuildParams:
 def sample_columns(sw: SweepResult, part: PartitionResult) -> dict[str, Any]:
     n_h, n_w = sw.valid.shape
     i, j = np.meshgrid(np.arange(n_h), np.arange(n_w), indexing="ij")
-    rows = sw.rows.reshape(-1, ik.ROW)
+    rows = sw.rows.reshape(-1, sw.rows.shape[-1])
     return {
         "i": i.ravel(),
         "j": j.ravel(),
@@ -107,7 +107,7 @@ def sample_columns(sw: SweepResult, part: PartitionResult) -> dict[str, Any]:
         "q_fingertips": np.nan_to_num(rows[:, ik.QUAL + 2]),
         "q_height": np.nan_to_num(rows[:, ik.QUAL + 3]),
         "allowed_height": rows[:, ik.HALLOW],
-        "joints": rows[:, ik.Q0 : ik.Q0 + 16],
+        "joints": rows[:, ik.Q0 :],
         "q_table": part.q_table.ravel(),
         "table_valid": np.where(sw.valid.ravel(), part.table_valid.ravel(), np.nan),
     }
@@ -176,7 +176,8 @@ def run_build(
     """
     db.upgrade_to_head(database_url)
     factory = db.make_session_factory(db.make_engine(database_url))
-    model = load_hand(params.hand)
+    with factory.begin() as session:
+        model = repository.load_stored_hand(session, params.hand)
     model_json = model.to_json()
     with factory.begin() as session:
         if job_id is None:
@@ -186,8 +187,6 @@ def run_build(
         raise BuildCancelled(f"job {job_id} is {state}; the build does not start")
     with Heartbeat(factory, job_id, progress_log=ProgressLog(job_id)) as beat:
         with factory.begin() as session:
-            if repository.upsert_hand(session, model.name, model_json):
-                log.info("hand model registered", extra={"hand": model.name})
             version = repository.create_table_set(
                 session,
                 params.hand,
@@ -199,7 +198,7 @@ def run_build(
             )
             repository.update_job(session, job_id, table_set_version=version)
         try:
-            summary = _build_and_publish(params, factory, version, beat, job_id, activate)
+            summary = _build_and_publish(params, model, factory, version, beat, job_id, activate)
         except BaseException as exc:
             beat.stop()  # before the job is ended here: no beat may take that for a cancel
             instead = _abandon(factory, job_id, version, exc)
@@ -234,6 +233,7 @@ def _abandon(
 
 def _build_and_publish(
     params: BuildParams,
+    model: HandModel,
     factory: sessionmaker[Session],
     version: int,
     beat: Heartbeat,
@@ -243,11 +243,11 @@ def _build_and_publish(
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     beat(0.0, "loading the compiled kernels (compiling them takes about half a minute at first)")
-    timings["kernels_s"] = warm_kernels(params.hand)
+    timings["kernels_s"] = warm_kernels(model)
     beat(0.0, "sweeping the grid")
     sw = sweep(
         params.grid,
-        params.hand,
+        model,
         params.quality,
         params.search,
         workers=params.workers,
@@ -258,7 +258,7 @@ def _build_and_publish(
     timings["sweep_s"] = time.perf_counter() - t0 - timings["kernels_s"]
     t1 = time.perf_counter()
     beat(SWEEP_SHARE, "partitioning and fitting")
-    part = partition(sw, params.hand, params.quality, params.threshold, params.max_regions)
+    part = partition(sw, model, params.quality, params.threshold, params.max_regions)
     timings["partition_s"] = time.perf_counter() - t1
     t2 = time.perf_counter()
     regions = region_rows(params.grid, part)
@@ -269,7 +269,7 @@ def _build_and_publish(
     stats["evaluations"] = int(sw.evaluations.sum())
     table = GraspTable(
         version=version,
-        hand=params.hand,
+        model=model,
         grid=params.grid.as_dict(),
         regions=[region_fit(r) for r in regions],
         domain=domain,

@@ -1,4 +1,5 @@
-"""``python -m offline``: solve one object, build table sets, list, activate, report."""
+"""``python -m offline``: solve one object, build table sets, list, activate, report, and
+import or export hands."""
 
 from __future__ import annotations
 
@@ -8,10 +9,16 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
+from pydantic import ValidationError
+
 from service.core.answer import grasp_answers
-from service.core.hand_model import available_hands, load_hand
+from service.core.hand_model import HandModel, available_hands, load_hand
 from service.core.quality import QualityParams
 from service.core.search import optimal_configurations
+from service.settings import Settings, get_settings
+from service.store import db
+from service.store.errors import StoreError
+from service.store.hands import load_stored_hand
 
 
 def _positive(text: str) -> float:
@@ -21,8 +28,27 @@ def _positive(text: str) -> float:
     return value
 
 
+def default_hand() -> str:
+    """The server's default hand (``GRASP_DEFAULT_HAND``): the commands' default ``--hand``."""
+    try:
+        return get_settings().default_hand
+    except ValidationError:  # another GRASP_ setting is malformed: the server would refuse it
+        return str(Settings.model_fields["default_hand"].default)
+
+
+def stored_hand(name: str, database_url: str | None) -> HandModel:
+    """A hand by name: a shipped one from the package, any other from the store."""
+    if name in available_hands():
+        return load_hand(name)
+    return load_stored_hand(database_url or db.database_url_from_env(), name)
+
+
 def _cmd_solve(args: argparse.Namespace) -> int:
-    model = load_hand(args.hand)
+    try:
+        model = stored_hand(args.hand, args.database_url)
+    except StoreError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     result = optimal_configurations(model, [args.height], [args.width], QualityParams())
     # A plain dict: the CLI adds "search", which the /grasp answer's schema does not have.
     answer: dict[str, Any] = dict(grasp_answers(model, result.configurations, method="optimal")[0])
@@ -61,13 +87,22 @@ def build_parser() -> argparse.ArgumentParser:
     solve = sub.add_parser("solve", help="optimal grasp of one object (steps i-viii)")
     solve.add_argument("--height", type=_positive, required=True, help="object height, m")
     solve.add_argument("--width", type=_positive, required=True, help="object width, m")
-    solve.add_argument("--hand", default="allegro_right", choices=available_hands())
+    solve.add_argument(
+        "--hand",
+        default=default_hand(),
+        help="a shipped or imported hand (python -m offline hand list; default: "
+        "GRASP_DEFAULT_HAND)",
+    )
+    solve.add_argument("--database-url", help="where imported hands are (GRASP_DATABASE_URL)")
     solve.add_argument("--json", action="store_true", help="print the /grasp-shaped answer")
     solve.add_argument("--plot", metavar="FILE.png", help="draw hand and object (paper Fig. 10)")
     solve.set_defaults(func=_cmd_solve)
     from offline.cli_tables import add_table_commands
 
     add_table_commands(sub)
+    from offline.cli_hands import add_hand_commands
+
+    add_hand_commands(sub)
     return parser
 
 

@@ -8,7 +8,6 @@ import logging
 import sys
 
 from offline.grid import GridSpec
-from service.core.hand_model import available_hands, load_hand
 from service.core.quality import QualityParams
 from service.logs import configure_logging
 from service.store import db, repository
@@ -33,6 +32,12 @@ def _cmd_build(args: argparse.Namespace) -> int:
 
 
 def _build(args: argparse.Namespace) -> int:
+    if args.job_id is None:  # the server checked its jobs' hands; here, say it before a job
+        try:
+            repository.load_stored_hand(_url(args), args.hand)
+        except (StoreError, ValueError) as exc:
+            log.error("build refused", extra={"reason": str(exc), "hand": args.hand})
+            return 2
     from offline.build import BuildCancelled, BuildParams, BuildRejected, run_build
 
     grid = GridSpec(
@@ -99,7 +104,9 @@ def _cmd_activate(args: argparse.Namespace) -> int:
     try:
         with factory.begin() as session:
             hand = repository.get_table_set(session, args.version).hand
-            model = load_hand(hand).to_json() if hand in available_hands() else None
+            repository.sync_shipped_hands(session)
+            # Served only with the stored model: a set built with another one is refused.
+            model = repository.get_hand(session, hand).model_json
             previous = repository.activate(session, hand, args.version, hand_model=model)
     except StoreError as exc:
         print(f"cannot activate: {exc}", file=sys.stderr)
@@ -122,10 +129,17 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def add_table_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    from offline.cli import default_hand
+
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--database-url", help="SQLAlchemy URL (default: GRASP_DATABASE_URL)")
     build = sub.add_parser("build", parents=[common], help="sweep, fit, validate, publish")
-    build.add_argument("--hand", default="allegro_right", choices=available_hands())
+    build.add_argument(
+        "--hand",
+        default=default_hand(),
+        help="a shipped or imported hand (python -m offline hand list; default: "
+        "GRASP_DEFAULT_HAND)",
+    )
     build.add_argument("--resolution", type=float, default=0.001, help="grid step, m")
     build.add_argument("--height-min", type=float, default=0.001)
     build.add_argument("--height-max", type=float, default=0.200)

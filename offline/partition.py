@@ -21,8 +21,10 @@ import numpy as np
 
 from offline.sweep import SweepResult
 from service.core import ik
+from service.core.hand_model import HandModel
 from service.core.quality import QualityParams
 from service.core.solver import solve_configurations
+from service.core.structure import HandArrays
 from service.core.surfaces import QuadraticSurface
 
 MIN_CELLS = 2  # a rectangle narrower than this along an axis is not cut along it
@@ -66,7 +68,7 @@ def _worst(h: np.ndarray, w: np.ndarray, ref: np.ndarray) -> float:
 
 def partition(
     result: SweepResult,
-    hand: str,
+    hand: HandModel | HandArrays,
     quality: QualityParams,
     threshold: float = 0.001,
     max_regions: int = 1000,

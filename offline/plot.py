@@ -13,14 +13,14 @@ import numpy as np
 from service.core.hand_model import HandModel
 from service.core.kernels import link_poses_batch
 from service.core.solver import Configurations
-from service.core.structure import arrays_for
+from service.core.structure import arrays_for_model
 
 _EDGES = [(a, b) for a, b in itertools.combinations(range(8), 2) if bin(a ^ b).count("1") == 1]
 
 
 def box_corners(model: HandModel, configs: Configurations, i: int = 0) -> list[np.ndarray]:
     """(8, 3) corners of every collision box in the object frame for configuration ``i``."""
-    arrays = arrays_for(model.name)
+    arrays = arrays_for_model(model)
     poses = link_poses_batch(configs.joints[i : i + 1], arrays)[0]
     wr = configs.wrist_rotation[i]
     wp = configs.wrist_position[i]
@@ -46,8 +46,10 @@ def plot_grasp(model: HandModel, configs: Configurations, path: str, i: int = 0)
         for corners in boxes:
             for e0, e1 in _EDGES:
                 ax.plot(corners[[e0, e1], a], corners[[e0, e1], b], color="0.25", lw=0.8)
-        for f, colour in enumerate(["tab:red", "tab:blue", "tab:green", "tab:orange"]):
-            circle = plt.Circle((tips[f, a], tips[f, b]), model.tip_radius, color=colour, alpha=0.6)
+        colours = ["tab:red", "tab:blue", "tab:green", "tab:orange"]
+        for f, (colour, finger) in enumerate(zip(colours, model.grasping_fingers, strict=True)):
+            radius = finger.tip.radius if finger.tip is not None else 0.0
+            circle = plt.Circle((tips[f, a], tips[f, b]), radius, color=colour, alpha=0.6)
             ax.add_patch(circle)
         if b == 2:
             ax.add_patch(plt.Rectangle((-w / 2, 0), w, h, color="tab:cyan", alpha=0.3))

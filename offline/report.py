@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -26,6 +27,28 @@ def _image(ax, grid: np.ndarray, heights, widths, title: str, label: str) -> Non
     ax.set_ylabel("height (mm)")
     ax.set_title(title)
     plt.colorbar(im, ax=ax, label=label)
+
+
+REACH_WIDTHS = (0.03, 0.05, 0.08, 0.1)  # m: widths whose tallest feasible height is quoted
+
+
+def reach(feasible: np.ndarray, heights: np.ndarray, widths: np.ndarray) -> dict[str, Any]:
+    """What a hand can grasp, from a set's feasible samples (n_h, n_w): the feasible widths'
+    span, the tallest feasible height and the tallest at a few widths (m; None: none)."""
+    cols = np.flatnonzero(feasible.any(axis=0))
+    if cols.size == 0:
+        return {"widths": None, "max_height": None, "max_height_at": {}}
+    tallest = [float(heights[feasible[:, j]].max()) if feasible[:, j].any() else None
+               for j in range(widths.size)]  # fmt: skip
+    at = {}
+    for w in REACH_WIDTHS:
+        j = int(np.argmin(np.abs(widths - w)))
+        at[f"{w:g}"] = tallest[j] if abs(widths[j] - w) < 1e-9 else None
+    return {
+        "widths": [float(widths[cols[0]]), float(widths[cols[-1]])],
+        "max_height": float(heights[feasible.any(axis=1)].max()),
+        "max_height_at": at,
+    }
 
 
 def write_report(url: str, version: int, out: str) -> list[Path]:
@@ -72,6 +95,7 @@ def write_report(url: str, version: int, out: str) -> list[Path]:
         return g
 
     feasible = grid_of("feasible") > 0.5
+    summary["reach"] = reach(feasible, heights, widths)
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
     files = []

@@ -27,10 +27,11 @@ import numpy as np
 from offline.grid import GridSpec
 from offline.workers import build_pool, stop
 from service.core import ik
+from service.core.hand_model import HandModel
 from service.core.quality import QualityParams
 from service.core.search import SearchParams, optimal_configurations
 from service.core.solver import solve_configurations
-from service.core.structure import arrays_for, with_limit_margin
+from service.core.structure import arrays_for_model, with_limit_margin
 
 WARM_FIRST_STEP = 0.001  # m: a warm start is within ~1 mm of the next optimum
 GAP_FILL_AT = 0.95  # share of the sweep's progress reached when the column tasks are done
@@ -39,34 +40,39 @@ GAP_FILL_AT = 0.95  # share of the sweep's progress reached when the column task
 @dataclass(frozen=True)
 class ColumnResult:
     j: int
-    rows: np.ndarray  # (n_heights, ROW), NaN rows where pruned
+    rows: np.ndarray  # (n_heights, Q0 + joints), NaN rows where pruned
     evaluations: np.ndarray  # (n_heights,)
     valid: np.ndarray  # (n_heights,) bool
 
 
 def bottom_row_starts(
-    hand: str,
+    hand: HandModel,
     widths: np.ndarray,
     height: float,
     quality: QualityParams,
     search: SearchParams,
     limit_margin: float = 0.0,
 ) -> np.ndarray:
-    """Optimal P_T-C (n_w, 3) along the lowest height, each width warm-started from the last.
+    """Optimal P_T-C (n_w, 3) along the lowest height, each width warm-started from the last
+    and also searched afresh from step (i); the better valid one is kept.
 
     Chaining the columns' starting points keeps neighbouring columns on one branch of optima,
-    so the surfaces do not have to follow jumps between local maxima; NaN where infeasible.
+    so the surfaces do not have to follow jumps between local maxima; the fresh search lets
+    the chain leave a branch where another one is better (on the LEAP Hand the chain from the
+    narrowest widths otherwise holds half the reachable Q over a band of widths). NaN where
+    infeasible.
     """
-    arrays = with_limit_margin(arrays_for(hand), limit_margin)
+    arrays = with_limit_margin(arrays_for_model(hand), limit_margin)
     warm = replace(search, first_step=min(WARM_FIRST_STEP, search.first_step))
     out = np.full((widths.size, 3), np.nan)
     start: np.ndarray | None = None
     for j, w in enumerate(widths):
-        res = None
+        res = optimal_configurations(arrays, [height], [w], quality, search)
         if start is not None:
-            res = optimal_configurations(arrays, [height], [w], quality, warm, starts=start)
-        if res is None or not res.configurations.valid[0]:
-            res = optimal_configurations(arrays, [height], [w], quality, search)
+            chained = optimal_configurations(arrays, [height], [w], quality, warm, starts=start)
+            c, f = chained.configurations, res.configurations
+            if c.valid[0] and (not f.valid[0] or c.q[0] >= f.q[0]):
+                res = chained
         if res.configurations.valid[0]:
             start = res.configurations.reference_points[0:1].copy()
             out[j] = start[0]
@@ -76,7 +82,7 @@ def bottom_row_starts(
 
 
 def sweep_column(
-    hand: str,
+    hand: HandModel,
     j: int,
     width: float,
     heights: np.ndarray,
@@ -86,9 +92,9 @@ def sweep_column(
     first_start: np.ndarray | None = None,
     limit_margin: float = 0.0,
 ) -> ColumnResult:
-    true_arrays = arrays_for(hand)
+    true_arrays = arrays_for_model(hand)
     arrays = with_limit_margin(true_arrays, limit_margin)
-    rows = np.full((heights.size, ik.ROW), np.nan)
+    rows = np.full((heights.size, ik.row_size(len(hand.actuated_joint_names))), np.nan)
     rows[:, ik.STATUS] = ik.PRUNED
     rows[:, ik.QUAL : ik.QUAL + 4] = 0.0
     evals = np.zeros(heights.size, dtype=np.int64)
@@ -127,7 +133,7 @@ def sweep_column(
 @dataclass(frozen=True)
 class SweepResult:
     grid: GridSpec
-    rows: np.ndarray  # (n_h, n_w, ROW)
+    rows: np.ndarray  # (n_h, n_w, Q0 + joints)
     evaluations: np.ndarray  # (n_h, n_w)
     valid: np.ndarray  # (n_h, n_w) bool: the feasible samples
     height_margin: float = 0.0  # m: extra free height each sample was solved for
@@ -143,7 +149,7 @@ class SweepResult:
 
 def sweep(
     grid: GridSpec,
-    hand: str = "allegro_right",
+    hand: HandModel,
     quality: QualityParams | None = None,
     search: SearchParams | None = None,
     executor: Executor | None = None,
@@ -159,7 +165,7 @@ def sweep(
     search = search or SearchParams()
     heights = grid.heights + height_margin
     widths = grid.widths
-    rows = np.empty((heights.size, widths.size, ik.ROW))
+    rows = np.empty((heights.size, widths.size, ik.row_size(len(hand.actuated_joint_names))))
     evals = np.zeros((heights.size, widths.size), dtype=np.int64)
     valid = np.zeros((heights.size, widths.size), dtype=bool)
     own: ProcessPoolExecutor | None = None
@@ -207,7 +213,7 @@ FILL_PASSES = 20  # each pass can reach one sample further from the samples foun
 
 
 def fill_gaps(
-    hand: str,
+    hand: HandModel,
     heights: np.ndarray,
     widths: np.ndarray,
     rows: np.ndarray,
@@ -224,7 +230,7 @@ def fill_gaps(
     leaves gaps (single samples, or the top of a column) where a configuration exists: this
     pass closes them. Updates ``rows``, ``evals`` and ``valid`` (n_h, n_w) in place.
     """
-    true_arrays = arrays_for(hand)
+    true_arrays = arrays_for_model(hand)
     arrays = with_limit_margin(true_arrays, limit_margin)
     warm = replace(search, first_step=min(WARM_FIRST_STEP, search.first_step))
     tried: set[tuple[int, int, int, int]] = set()

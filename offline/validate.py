@@ -62,12 +62,12 @@ def off_grid_stats(
     w = np.array(w_list[:n])
     if h.size == 0:
         return {"n": 0}
-    raw = solve_configurations(table.hand, h, w, table.reference_points(h, w), quality)
+    raw = solve_configurations(table.hand_arrays, h, w, table.reference_points(h, w), quality)
     served, refined = table_configurations(table, h, w)
     # The reference is what method="optimal" answers: the search from step (i) and from the
     # table's P_T-C, the better kept. Sizes where even that finds no valid configuration have
     # no reference; they are counted, not hidden.
-    opt = optimal_with_table(table, table.hand, h, w, quality)
+    opt = optimal_with_table(table, table.hand_arrays, h, w, quality)
     q_opt = np.where(opt.valid, opt.q, np.nan)
     stats = ratio_stats(np.where(served.valid, served.q, 0.0), q_opt)
     stats["surfaces_only"] = ratio_stats(np.where(raw.valid, raw.q, 0.0), q_opt)

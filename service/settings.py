@@ -1,17 +1,19 @@
 """Service settings: one ``BaseSettings`` read from the environment (prefix ``GRASP_``).
 
 Read them through :func:`get_settings` (cached); tests and embedders pass a ``Settings`` to
-``service.api.app.create_app`` instead. List values (``GRASP_BUILD_COMMAND``) are JSON.
+``service.api.app.create_app`` instead. List values are JSON (``GRASP_BUILD_COMMAND``), except
+``GRASP_BUILD_HANDS``: hand names separated by commas (a JSON list works too).
 """
 
 from __future__ import annotations
 
+import json
 import sys
 from functools import lru_cache
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import Field, SecretStr, field_validator
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 
 def _default_build_command() -> list[str]:
@@ -35,9 +37,13 @@ class Settings(BaseSettings):
     # One log line per request: off by default, it costs ~10% of a table query's time.
     access_log: bool = False
 
+    # The hand of requests that name none (any stored hand: shipped or imported).
     default_hand: str = "allegro_right"
     # First start with no active table set for the default hand: start its build.
     build_on_start: bool = True
+    # With build_on_start, after the default hand: build each of these hands that has no active
+    # table set, one build at a time, once per server start (e.g. "allegro_left,leap_right").
+    build_hands: Annotated[list[str], NoDecode] = Field(default_factory=list)
     build_resolution: float = Field(default=0.001, gt=0)  # m, grid step of the default build
     build_workers: int | None = Field(default=None, ge=1)  # None: the builder uses every CPU
     # The builder's command line before its arguments (--hand, --job-id, ...).
@@ -65,6 +71,26 @@ class Settings(BaseSettings):
     samples_page_limit: int = Field(default=1000, ge=1)
     # How often the server checks the store for a newly activated table set.
     table_poll_seconds: float = Field(default=1.0, gt=0)
+
+    @field_validator("build_hands", mode="before")
+    @classmethod
+    def _comma_separated(cls, value: object) -> object:
+        if isinstance(value, str):
+            text = value.strip()
+            if text.startswith("["):
+                return json.loads(text)
+            return [name.strip() for name in text.split(",") if name.strip()]
+        return value
+
+    @field_validator("build_hands")
+    @classmethod
+    def _no_repeats(cls, value: list[str]) -> list[str]:
+        return list(dict.fromkeys(value))
+
+    def build_order(self) -> list[str]:
+        """The hands a first start builds when they have no active table set, in order: the
+        default hand, then ``build_hands``."""
+        return list(dict.fromkeys([self.default_hand, *self.build_hands]))
 
     @field_validator("admin_token", mode="before")
     @classmethod

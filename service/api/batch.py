@@ -10,24 +10,14 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Any
 
-import numpy as np
 from pydantic import ValidationError
 
 from service.api.body import parse_json_body
 from service.api.errors import ApiError, ErrorBody, item_error
-from service.api.query import (
-    invalid_reason,
-    no_region,
-    out_of_range,
-    outside_domain,
-    pose_of,
-    resolve_hand,
-    ungraspable,
-)
+from service.api.query import pose_of, refused, resolve_hand
 from service.api.schemas import BATCH_RESULTS, BatchResult, GraspBatchRequest, GraspRequest
 from service.api.served import ServedTable
-from service.core.answer import answer_from_row, row_valid
-from service.core.tables import table_configurations
+from service.core.grasp import Refusal, table_grasps
 
 # A result as (item index, status, its JSON by the BatchResult schema). Each answer is
 # serialised as soon as it is built: 10,000 answers kept as dicts (a million containers) would
@@ -48,41 +38,20 @@ def grasp_table_batch(
     served: ServedTable, indices: list[int], requests: Sequence[GraspRequest], threads: int = 1
 ) -> list[Serialised]:
     """Table answers for many objects of one hand: one vectorised solve for all of them."""
-    table = served.table
-    h = np.array([r.height for r in requests], dtype=float)
-    w = np.array([r.width for r in requests], dtype=float)
-    out: list[Serialised | None] = [None] * len(requests)
-    where = table.locate_many(h, w)
-    in_grid = where.in_grid
-    feasible = where.feasible & in_grid
-    region = where.region
-    go = feasible & (region >= 0)
-    for k in np.flatnonzero(~go).tolist():
-        hk, wk = float(h[k]), float(w[k])
-        exc = (
-            out_of_range(served, hk, wk) if not in_grid[k]
-            else outside_domain(served, hk, wk) if not feasible[k]
-            else no_region(served, hk, wk)
-        )  # fmt: skip
-        out[k] = _fail(indices[k], exc)
-    todo = np.flatnonzero(go)
-    if todo.size:
-        configs, _ = table_configurations(table, h[todo], w[todo], threads=threads)
-        rows = configs.rows
-        hand = served.hand
-        for k, r in zip(todo.tolist(), range(rows.shape[0]), strict=True):
-            row = rows[r].tolist()
-            hk, wk = float(h[k]), float(w[k])
-            if not row_valid(row, hk):
-                out[k] = _fail(indices[k], ungraspable(hk, wk, invalid_reason(hand, row, hk)))
-                continue
-            answer = answer_from_row(
-                row, hk, wk, hand=hand.name, root_link=hand.model.root_link,
-                joint_names=hand.joint_names, method="table", table_version=served.version,
-                region=int(region[k]), world_from_object=pose_of(requests[k]),
-            )  # fmt: skip
-            out[k] = _result({"index": indices[k], "status": 200, "answer": answer, "error": None})
-    return [item for item in out if item is not None]
+    results = table_grasps(
+        served.table,
+        [r.height for r in requests],
+        [r.width for r in requests],
+        [pose_of(r) for r in requests],
+        threads=threads,
+    )
+    out = []
+    for index, result in zip(indices, results, strict=True):
+        if isinstance(result, Refusal):
+            out.append(_fail(index, refused(result)))
+        else:
+            out.append(_result({"index": index, "status": 200, "answer": result, "error": None}))
+    return out
 
 
 def _item(raw: Any) -> GraspRequest:

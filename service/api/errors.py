@@ -11,11 +11,11 @@ invalid_body          422     the body is JSON but not an object of the right sh
 missing               422     a required field is absent
 invalid_value         422     wrong type, NaN/±inf, ≤ 0, malformed pose, unknown method
 out_of_range          422     a size beyond the active table's grid (or the 1 m cap)
-unknown_hand          422     ``hand`` in a body names no shipped hand (404 in a path)
+unknown_hand          422     ``hand`` in a body names no stored hand (404 in a path)
 ungraspable           422     no valid configuration for this size (``message``: why)
 unauthorized          401     admin call without the right bearer token
 admin_disabled        403     admin call while ``GRASP_ADMIN_TOKEN`` is not set
-not_found             404     unknown route, table set, job or hand
+not_found             404     unknown route, table set, job, or a file a hand has not stored
 method_not_allowed    405     known route, other method
 build_running         409     a second build while one is queued or running
 conflict              409     activating a set that is not ready, cancelling a finished job
@@ -265,6 +265,8 @@ def item_error(errors: Sequence[Mapping[str, Any]]) -> ApiError:
 
 
 def _store_error(exc: store_errors.StoreError) -> ApiError:
+    if isinstance(exc, store_errors.HandNotFound):
+        return ApiError(404, "unknown_hand", str(exc))
     if isinstance(exc, store_errors.NotFoundError):
         return ApiError(404, "not_found", str(exc))
     if isinstance(exc, store_errors.JobAlreadyRunning):

@@ -59,7 +59,7 @@ class GraspRequest(_Inbound):
     height: PositiveLength
     width: PositiveLength
     hand: Annotated[str, Field(strict=True, min_length=1, max_length=64)] | None = Field(
-        None, description="a shipped hand (GET /hands); default: the server's default hand"
+        None, description="a stored hand (GET /hands); default: the server's default hand"
     )
     method: Method = Field(
         "table", description="table: the active table set's surfaces; optimal: full search"
@@ -116,12 +116,18 @@ BATCH_RESULTS = BatchSerialiser(TypeAdapter(GraspBatchResponse), TypeAdapter(Bat
 # --- hands -----------------------------------------------------------------------------------
 
 
+class FingertipOut(BaseModel):
+    link: str = Field(description="the link the fingertip sphere is fixed to")
+    radius: float = Field(description="m")
+
+
 class HandSummary(BaseModel):
     name: str
-    root_link: str
-    tip_radius: float
-    joints: list[str]
-    active_table_version: int | None
+    root_link: str = Field(description="the URDF link the answers' wrist pose is the pose of")
+    joints: list[str] = Field(description="the actuated joints, in the order of every answer")
+    fingertips: dict[str, FingertipOut] = Field(description="per role: thumb, index, middle, ring")
+    shipped: bool = Field(description="shipped with the service; false: imported")
+    active_table_version: int | None = Field(description="the table set served; null: none")
 
 
 class JointOut(BaseModel):
@@ -136,10 +142,20 @@ class JointOut(BaseModel):
     upper: float
 
 
+class TipOut(BaseModel):
+    link: str
+    centre: list[float] = Field(description="the sphere's centre in the link's frame, m")
+    radius: float = Field(description="m")
+    pad: list[float] | None = Field(description="the pad normal in the link's frame; null: derived")
+
+
 class FingerOut(BaseModel):
-    role: str
-    joints: list[str]
-    tip_link: str
+    name: str
+    role: str = Field(description="thumb, index, middle, ring, or rest (held at rest)")
+    joints: list[str] = Field(description="the finger's joint chain, root to tip")
+    functions: list[str] = Field(description="per joint: abduction, rotation or flexion")
+    rest: list[float] = Field(description="per joint: its rest angle, rad")
+    tip: TipOut | None
 
 
 class BoxOut(BaseModel):
@@ -151,16 +167,21 @@ class BoxOut(BaseModel):
 
 class HandDetail(BaseModel):
     name: str
-    root_link: str
-    reference_joint: str
-    tip_radius: float
-    actuated_joints: list[str]
-    joints: list[JointOut]
+    root_link: str = Field(description="the URDF link the answers' wrist pose is the pose of")
+    reference_joint: str = Field(description="its origin is the reference point P_T-C")
+    actuated_joints: list[str] = Field(description="the order of every answer's joint vector")
+    joints: list[JointOut] = Field(description="every URDF joint of the model, fixed ones too")
     fingers: list[FingerOut]
+    fingertips: dict[str, FingertipOut] = Field(description="per role: thumb, index, middle, ring")
     boxes: list[BoxOut]
-    tip_ranges: list[list[float]]
+    tip_ranges: list[list[float]] = Field(
+        description="ranges of the fingertip virtual joints Θ_F-11 and Θ_F-12, rad"
+    )
+    palm_normal: list[float] = Field(description="out of the palm, in the root link's frame")
+    finger_direction: list[float] = Field(description="in the root link's frame")
     source: dict[str, str]
-    active_table_version: int | None
+    shipped: bool = Field(description="shipped with the service; false: imported")
+    active_table_version: int | None = Field(description="the table set served; null: none")
 
 
 # --- table sets ------------------------------------------------------------------------------

@@ -1,13 +1,15 @@
 """The running service: store, in-memory tables, kernels, build runner and the background poller.
 
 Created by the app's lifespan (``AppState.start``), nothing at import. Start-up order: migrate
-the store (Alembic), fail jobs whose builder died while no server watched, load the active
-table sets, start the default build if nothing is served (``GRASP_BUILD_ON_START``), start
-compiling (or loading) the kernels in a thread, then poll: every ``GRASP_TABLE_POLL_SECONDS``
-reap finished or dead builds, pick up a newly active set (a build finishing, a rollback, a build
-run from the CLI by another process) and start the default build again when it failed
-(:mod:`service.api.autobuild`). The service is ready once its kernels are and the default hand
-has a table set.
+the store (Alembic), write the shipped hands into it, fail jobs whose builder died while no
+server watched, read the stored hands and load the active table sets, start the default build
+if nothing is served (``GRASP_BUILD_ON_START``), start compiling (or loading) the kernels in a
+thread, then poll: every ``GRASP_TABLE_POLL_SECONDS`` reap finished or dead builds, pick up
+newly stored hands and newly active sets (a build finishing, a rollback, a build or a hand
+import run from the CLI by another process), start the default build again when it failed
+(:mod:`service.api.autobuild`) and then, one at a time, the builds of the ``GRASP_BUILD_HANDS``
+that have no table set. The service is ready once its kernels are and the default hand has a
+table set.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import os
 import sys
 import threading
 from collections.abc import Callable
+from datetime import datetime
 from typing import TypeVar
 
 import anyio.to_thread
@@ -29,8 +32,9 @@ from service.api import autobuild
 from service.api.errors import ApiError
 from service.api.jobs import BuildRunner
 from service.api.metrics import Metrics
-from service.api.served import ServedTable, hand_context, shipped_hands
+from service.api.served import HandContext, HandRegistry, KnownHand, ServedTable
 from service.api.table_cache import TableCache
+from service.core.hand_model import HandModel
 from service.core.warmup import KernelLoadWatch, is_warm, warm_kernels
 from service.settings import Settings
 from service.store import db, repository
@@ -51,7 +55,7 @@ class AppState:
         self.engine = engine
         self.factory: sessionmaker[Session] = db.make_session_factory(engine)
         self.metrics = metrics
-        self.tables = TableCache(self.factory, shipped_hands(), metrics)
+        self.tables = TableCache(self.factory, HandRegistry(), metrics)
         self.runner = BuildRunner(settings, self.factory, metrics)
         self.outlook = autobuild.BuildOutlook(None, 0, None)  # the default hand's build
         self.kernels_ready = threading.Event()
@@ -61,6 +65,12 @@ class AppState:
         self._late_loads: KernelLoadWatch | None = None
         self._heavy: CapacityLimiter | None = None
         self._tune = tune
+        self.started_at: datetime = utcnow()
+        self._next_build_lock = threading.Lock()
+        # GRASP_BUILD_HANDS still to build (after the default hand), in order
+        self._pending_builds: list[str] = [
+            hand for hand in settings.build_order() if hand != settings.default_hand
+        ]
 
     @classmethod
     def start(cls, settings: Settings, metrics: Metrics, *, tune: bool = False) -> AppState:
@@ -70,11 +80,18 @@ class AppState:
             tune_for_serving()
         db.upgrade_to_head(settings.database_url)
         state = cls(settings, db.make_engine(settings.database_url), metrics, tune=tune)
+        with state.factory.begin() as session:
+            changed = repository.sync_shipped_hands(session)
+        if changed:
+            log.info("shipped hands written to the store", extra={"hands": changed})
         state.runner.reap()
         state.tables.refresh()
+        state._check_build_hands()
         if settings.build_on_start:
             state.start_default_build()
         state._read_outlook()
+        if settings.build_on_start:
+            state.start_next_build()
         if is_warm(settings.default_hand):  # another app of this process did it already
             state._warm()
         else:  # not joined at stop: a compile cannot be interrupted, and a stop must be quick
@@ -88,7 +105,12 @@ class AppState:
         )
         return state
 
-    # --- the default build -----------------------------------------------------------------
+    @property
+    def hands(self) -> HandRegistry:
+        """The stored hands this server knows (refreshed with the tables)."""
+        return self.tables.hands
+
+    # --- the default build, then GRASP_BUILD_HANDS -------------------------------------------
 
     def start_default_build(self) -> None:
         """Start the default hand's build unless it is served or a build is running."""
@@ -122,13 +144,71 @@ class AppState:
         self.start_default_build()
         self._read_outlook()
 
+    def _check_build_hands(self) -> None:
+        for hand in self.settings.build_order():
+            if self.hands.get(hand) is None:
+                log.warning(
+                    "GRASP_DEFAULT_HAND or GRASP_BUILD_HANDS names a hand the store does not "
+                    "have; import it with `python -m offline hand import`",
+                    extra={"hand": hand, "known": self.hands.names()},
+                )
+
+    def start_next_build(self) -> None:
+        """Start the build of the next ``GRASP_BUILD_HANDS`` hand without a served table set,
+        once per server start: only when no build runs and the default hand's build is not
+        waiting for a retry (the default hand comes first). A hand built by another worker or
+        replica since this server started (its newest job is younger) is not built again."""
+        if not self._pending_builds or not self._next_build_lock.acquire(blocking=False):
+            return
+        try:
+            self._start_next_build()
+        finally:
+            self._next_build_lock.release()
+
+    def _start_next_build(self) -> None:
+        default = self.settings.default_hand
+        if self.tables.get(default) is None and self.outlook.retry_at is not None:
+            return
+        with self.factory() as session:
+            if repository.running_job(session) is not None:
+                return
+            for hand in list(self._pending_builds):
+                if self.tables.get(hand) is not None or self.hands.get(hand) is None:
+                    self._pending_builds.remove(hand)
+                    continue
+                jobs = repository.recent_jobs(session, hand, 1)
+                if jobs and jobs[0].created_at >= self.started_at:
+                    self._pending_builds.remove(hand)
+                    continue
+                break
+            else:
+                return
+        try:
+            job = self.runner.start(hand)
+        except JobAlreadyRunning:
+            return  # another worker started a build meanwhile: try again at the next poll
+        self._pending_builds.remove(hand)
+        log.info(
+            "no active table set: started a GRASP_BUILD_HANDS build",
+            extra={"job": job.id, "hand": hand},
+        )
+
     # --- kernels ---------------------------------------------------------------------------
+
+    def _warm_model(self) -> HandModel:
+        """The hand the kernels are warmed with: the default one (every hand gives the kernels
+        the same argument types, so any would do)."""
+        known = self.hands.get(self.settings.default_hand)
+        if known is not None:
+            return known.model
+        names = self.hands.names()
+        if not names:
+            raise RuntimeError("the store has no hand the solver can use")
+        return self.hands.hands()[names[0]].model
 
     def _warm(self) -> None:
         try:
-            seconds = warm_kernels(self.settings.default_hand)
-            for hand in sorted(shipped_hands()):
-                hand_context(hand)
+            seconds = warm_kernels(self._warm_model())
         except Exception as exc:  # a bug in the online path: never ready, and say why
             log.exception("compiling the kernels failed")
             self.kernel_error = f"{type(exc).__name__}: {exc}"
@@ -185,17 +265,41 @@ class AppState:
         refused = self.tables.refused(hand)
         return autobuild.why_not_served(hand, view, self.settings, utcnow(), refused)
 
+    def unknown_hand(self, hand: str, field: str = "hand") -> ApiError:
+        known = ", ".join(self.hands.names())
+        return ApiError(422, "unknown_hand", f"unknown hand {hand!r}; available: {known}", field)
+
+    def known_hand(self, hand: str) -> KnownHand:
+        """A hand the server knows; 422 ``unknown_hand`` otherwise."""
+        known = self.hands.get(hand)
+        if known is None:
+            raise self.unknown_hand(hand)
+        return known
+
+    def hand_context(self, hand: str) -> HandContext:
+        """The context (kernels' arrays) of a hand the server knows; 422 ``unknown_hand``
+        otherwise."""
+        return self.known_hand(hand).context
+
     def no_table(self, hand: str) -> ApiError:
+        """The error for a hand without a served table set: 503 ``no_table`` naming it and
+        why, or 422 ``unknown_hand`` when the store has no such hand (requests name hands
+        freely; this is where an unknown one is found, off the path of a served one)."""
+        if self.hands.get(hand) is None:
+            return self.unknown_hand(hand)
         return ApiError(503, "no_table", self.why_not_served(hand))
 
     # --- the poller ------------------------------------------------------------------------
 
     def tick(self) -> None:
-        """One poll: reap builds, pick up a newly active table set, retry the default build."""
+        """One poll: reap builds, pick up new hands and newly active table sets, retry the
+        default build, start the next ``GRASP_BUILD_HANDS`` build."""
         self.runner.reap()
         self.tables.refresh()
         self._read_outlook()
         self._retry_default_build()
+        if self.settings.build_on_start:
+            self.start_next_build()
 
     def _poll(self) -> None:
         while not self._stop.wait(self.settings.table_poll_seconds):

@@ -182,11 +182,7 @@ def quaternion_from_matrix(m: Sequence[float]) -> list[float]:
 
 def row_valid(row: Sequence[float], height: float) -> bool:
     """``Configurations.valid`` for one row: solved, within limits, the height fits."""
-    return (
-        int(row[ik.STATUS]) == ik.OK
-        and row[ik.INLIM] > 0.5
-        and row[ik.HALLOW] >= height - HEIGHT_TOL
-    )
+    return bool(ik.is_valid(row[ik.STATUS], row[ik.INLIM], row[ik.HALLOW], height))
 
 
 def answer_from_row(
@@ -202,8 +198,8 @@ def answer_from_row(
     region: int | None = None,
     world_from_object: Pose | None = None,
 ) -> GraspAnswer:
-    """The answer for one solver row (``ik.ROW`` floats); positions in O, or in the world
-    frame when ``world_from_object`` is given."""
+    """The answer for one solver row (``ik.row_size(joints)`` floats); positions in O, or in
+    the world frame when ``world_from_object`` is given."""
     rot = row[ik.WROT : ik.WROT + 9]
     pos = list(row[ik.WPOS : ik.WPOS + 3])
     ref = list(row[ik.REF : ik.REF + 3])
@@ -233,7 +229,7 @@ def answer_from_row(
             "link": root_link,
         },
         "reference_point": ref,
-        "joints": {"name": joint_names, "position": list(row[ik.Q0 : ik.Q0 + 16])},
+        "joints": {"name": joint_names, "position": list(row[ik.Q0 : ik.Q0 + len(joint_names)])},
         "virtual_joints": {
             "wrist": {
                 "theta_h4": row[ik.WANG],

@@ -7,7 +7,7 @@ import math
 import numpy as np
 from numba import njit
 
-from service.core.ik import HALLOW, HEIGHT_TOL, INLIM, OK, ROW, STATUS
+from service.core.ik import HALLOW, INLIM, Q0, STATUS, is_valid
 from service.core.kernels import pose_scratch
 from service.core.steps import solve_one
 from service.core.structure import FloatArray, HandArrays
@@ -24,7 +24,7 @@ def _score(height: float, q: float, row: FloatArray) -> float:
     """What the search maximises: Q, with every valid configuration ranked above every
     invalid one (Q ≤ 1, so valid ones score 1 + Q). Q's exponential tails past the ranges let
     an out-of-range configuration outscore a valid one nearby; the search must not take it."""
-    valid = row[STATUS] == OK and row[INLIM] > 0.5 and row[HALLOW] >= height - HEIGHT_TOL
+    valid = is_valid(row[STATUS], row[INLIM], row[HALLOW], height)
     return q + 1.0 if valid and q > 0.0 else q
 
 
@@ -53,14 +53,14 @@ def initial_reference(hand: HandArrays, width: float, out: FloatArray) -> None:
     interpolated between the hand's extreme distances in proportion to D_TS-MS / D_TS-MS max.
     When they do not meet, the point between them on the grasp plane is used.
     """
-    r = hand.constants[0]
-    c = 0.5 * width + r  # P_M-S at x = +c, P_T-S at x = -c
+    cm = 0.5 * width + hand.tip_radius[2]  # P_M-S at x = +cm
+    ct = 0.5 * width + hand.tip_radius[0]  # P_T-S at x = -ct
     d_ms_min, d_ms_max, d_ts_min, d_ts_max, d_tm_max = hand.step_i
-    ratio = 2.0 * c / d_tm_max
+    ratio = (cm + ct) / d_tm_max
     r1 = d_ms_min + (d_ms_max - d_ms_min) * ratio
     r2 = d_ts_min + (d_ts_max - d_ts_min) * ratio
-    x = (r2 * r2 - r1 * r1) / (4.0 * c)
-    z2 = r1 * r1 - (x - c) ** 2
+    x = (r2 * r2 - r1 * r1 + cm * cm - ct * ct) / (2.0 * (cm + ct))
+    z2 = r1 * r1 - (x - cm) ** 2
     out[0] = x
     out[1] = 0.0
     out[2] = math.sqrt(z2) if z2 > 0.0 else 0.0
@@ -88,7 +88,7 @@ def search_one(
     With ``probe`` it first solves a lattice of points around the start and climbs from the
     best of them. Each iteration solves the six neighbours at ±step along x, y and z and
     moves to the best one if it improves Q; otherwise the step is halved, down to
-    ``last_step``. It ends where no neighbour at the final step is better. ``out`` (ROW,)
+    ``last_step``. It ends where no neighbour at the final step is better. ``out`` (Q0 + joints,)
     receives the best configuration.
     Returns (evaluations, final step).
     """
@@ -116,7 +116,7 @@ def search_one(
     step = first_step
     trial = np.empty(3)
     cand = np.empty(3)
-    cand_row = np.empty(ROW)
+    cand_row = np.empty(Q0 + hand.limits.shape[0])
     while evals < max_evals:
         q_cand = q_best
         for axis in range(3):
@@ -157,7 +157,7 @@ def search_many(
 ) -> None:
     """Batch of :func:`search_one`; objects without ``use_start`` begin from step (i)."""
     rot, pos, work = pose_scratch(hand)
-    scratch = np.empty(ROW)
+    scratch = np.empty(Q0 + hand.limits.shape[0])
     start = np.empty(3)
     for s in range(heights.shape[0]):
         if use_start[s]:

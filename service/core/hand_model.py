@@ -1,7 +1,9 @@
 """Hand models as data: the kinematic tree, collision geometry and the paper's finger roles.
 
-A model is loaded from ``service/hands/<name>.json`` (written once from the public URDF by
-:func:`service.core.urdf.hand_from_urdf`), so the service never needs the URDF at run time.
+A model is what :func:`service.core.mapping.hand_from_files` makes of a hand's URDF and its
+mapping file (docs/hands.md). Shipped hands live in ``service/hands/<name>/`` (URDF, mapping,
+licence and the model JSON); imported ones in the table store. The solver never needs the URDF
+at run time: the model JSON is enough.
 """
 
 from __future__ import annotations
@@ -11,7 +13,12 @@ from dataclasses import asdict, dataclass, field
 from importlib import resources
 from typing import Any
 
+MODEL_FORMAT = 2  # version of the model JSON document
 FINGER_ROLES = ("thumb", "index", "middle", "ring")  # the paper's T, I, M, R, in this order
+REST_ROLE = "rest"  # an extra finger held at its rest posture (still an obstacle)
+JOINT_FUNCTIONS = ("abduction", "rotation", "flexion")
+
+Vec3 = tuple[float, float, float]
 
 
 @dataclass(frozen=True)
@@ -22,9 +29,9 @@ class JointSpec:
     type: str  # "revolute" or "fixed"
     parent: str
     child: str
-    xyz: tuple[float, float, float]
-    rpy: tuple[float, float, float]
-    axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    xyz: Vec3
+    rpy: Vec3
+    axis: Vec3 = (0.0, 0.0, 1.0)
     lower: float = 0.0
     upper: float = 0.0
 
@@ -34,18 +41,36 @@ class BoxSpec:
     """A collision box of ``link``: full edge lengths ``size`` centred at ``xyz``/``rpy``."""
 
     link: str
-    size: tuple[float, float, float]
-    xyz: tuple[float, float, float]
-    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    size: Vec3
+    xyz: Vec3
+    rpy: Vec3 = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class TipSpec:
+    """A fingertip sphere: ``centre`` in ``link``'s frame; ``pad`` the pad normal there, or
+    None to derive it (the way the tip moves when its last flexion joint turns positive)."""
+
+    link: str
+    centre: Vec3
+    radius: float
+    pad: Vec3 | None = None
 
 
 @dataclass(frozen=True)
 class FingerSpec:
-    """A finger's four actuated joints (the paper's Θ_F-7 … Θ_F-10) and its fingertip link."""
+    """A finger's joint chain, root to tip, with what each joint does and its rest angle.
 
+    ``role`` is one of :data:`FINGER_ROLES` or :data:`REST_ROLE`; abduction and rotation
+    joints of index, middle and ring (and every joint of a rest finger) stay at ``rest``.
+    """
+
+    name: str
     role: str
-    joints: tuple[str, str, str, str]
-    tip_link: str
+    joints: tuple[str, ...]
+    functions: tuple[str, ...]
+    rest: tuple[float, ...]
+    tip: TipSpec | None
 
 
 @dataclass(frozen=True)
@@ -53,24 +78,32 @@ class HandModel:
     """Everything the solver needs about one hand.
 
     ``tip_ranges`` are the ranges of the fingertip virtual joints Θ_F-11 (contact angle in the
-    distal link's flexion plane, from the pad normal +x towards the tip axis +z) and Θ_F-12
-    (out of that plane, towards +y), in radians: ``((lo11, hi11), (lo12, hi12))``.
+    distal link's flexion plane, from the pad normal towards the tip axis) and Θ_F-12 (out of
+    that plane), in radians: ``((lo11, hi11), (lo12, hi12))``. ``palm_normal`` (out of the
+    palm, towards a grasped object) and ``finger_direction`` are in the root link's frame.
     """
 
     name: str
     root_link: str
     reference_joint: str
-    tip_radius: float
     joints: tuple[JointSpec, ...]
     fingers: tuple[FingerSpec, ...]
     boxes: tuple[BoxSpec, ...]
     tip_ranges: tuple[tuple[float, float], tuple[float, float]]
+    palm_normal: Vec3
+    finger_direction: Vec3
     source: dict[str, str] = field(default_factory=dict)
+    format: int = MODEL_FORMAT
 
     @property
     def actuated_joint_names(self) -> list[str]:
         """The revolute joints in file order: the order of every joint vector in answers."""
         return [j.name for j in self.joints if j.type == "revolute"]
+
+    @property
+    def grasping_fingers(self) -> tuple[FingerSpec, ...]:
+        """The four fingers of the paper's grasp, in :data:`FINGER_ROLES` order."""
+        return tuple(self.finger(role) for role in FINGER_ROLES)
 
     def joint(self, name: str) -> JointSpec:
         for spec in self.joints:
@@ -84,6 +117,18 @@ class HandModel:
                 return spec
         raise KeyError(f"hand {self.name!r} has no finger {role!r}")
 
+    def tip(self, role: str) -> TipSpec:
+        tip = self.finger(role).tip
+        assert tip is not None  # checked by check_hand_model for the four roles
+        return tip
+
+    def rest_positions(self) -> dict[str, float]:
+        """Every actuated joint's rest angle (0 for joints no finger lists)."""
+        rest = dict.fromkeys(self.actuated_joint_names, 0.0)
+        for f in self.fingers:
+            rest.update(zip(f.joints, f.rest, strict=True))
+        return rest
+
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
 
@@ -92,6 +137,11 @@ class HandModel:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> HandModel:
+        if data.get("format") != MODEL_FORMAT:
+            raise ValueError(
+                f"hand model format {data.get('format')!r} is not {MODEL_FORMAT}; "
+                "import the hand again from its URDF and mapping"
+            )
         joints = tuple(
             JointSpec(
                 name=j["name"],
@@ -107,7 +157,21 @@ class HandModel:
             for j in data["joints"]
         )
         fingers = tuple(
-            FingerSpec(role=f["role"], joints=tuple(f["joints"]), tip_link=f["tip_link"])  # type: ignore[arg-type]
+            FingerSpec(
+                name=f["name"],
+                role=f["role"],
+                joints=tuple(f["joints"]),
+                functions=tuple(f["functions"]),
+                rest=tuple(float(v) for v in f["rest"]),
+                tip=None
+                if f["tip"] is None
+                else TipSpec(
+                    link=f["tip"]["link"],
+                    centre=_triple(f["tip"]["centre"]),
+                    radius=float(f["tip"]["radius"]),
+                    pad=None if f["tip"]["pad"] is None else _triple(f["tip"]["pad"]),
+                ),
+            )
             for f in data["fingers"]
         )
         boxes = tuple(
@@ -124,11 +188,12 @@ class HandModel:
             name=data["name"],
             root_link=data["root_link"],
             reference_joint=data["reference_joint"],
-            tip_radius=float(data["tip_radius"]),
             joints=joints,
             fingers=fingers,
             boxes=boxes,
             tip_ranges=((float(lo11), float(hi11)), (float(lo12), float(hi12))),
+            palm_normal=_triple(data["palm_normal"]),
+            finger_direction=_triple(data["finger_direction"]),
             source=dict(data.get("source", {})),
         )
         check_hand_model(model)
@@ -139,17 +204,22 @@ class HandModel:
         return cls.from_dict(json.loads(text))
 
 
-def _triple(values: Any) -> tuple[float, float, float]:
+def _triple(values: Any) -> Vec3:
     x, y, z = (float(v) for v in values)
     return (x, y, z)
 
 
 def check_hand_model(model: HandModel) -> None:
-    """Raise ``ValueError`` naming the first inconsistency of a model's structure."""
+    """Raise ``ValueError`` naming the first inconsistency of a model's structure.
+
+    The kinematic conditions the solver needs (parallel flexion axes, a thumb that can
+    oppose) are checked where the canonical frames are derived, in ``structure.py``.
+    """
     names = [j.name for j in model.joints]
     if len(set(names)) != len(names):
         raise ValueError(f"hand {model.name!r}: duplicate joint names")
     links = {model.root_link} | {j.child for j in model.joints}
+    by_name = {j.name: j for j in model.joints}
     for j in model.joints:
         if j.parent not in links:
             raise ValueError(f"joint {j.name!r}: parent link {j.parent!r} is not in the tree")
@@ -157,35 +227,72 @@ def check_hand_model(model: HandModel) -> None:
             raise ValueError(f"joint {j.name!r}: type {j.type!r} is not supported")
         if j.type == "revolute" and not j.lower < j.upper:
             raise ValueError(f"joint {j.name!r}: limits {j.lower}..{j.upper} are empty")
-    roles = tuple(f.role for f in model.fingers)
-    if roles != FINGER_ROLES:
-        raise ValueError(f"hand {model.name!r}: fingers must be {FINGER_ROLES}, got {roles}")
+    roles = [f.role for f in model.fingers]
+    for role in FINGER_ROLES:
+        if roles.count(role) != 1:
+            raise ValueError(f"hand {model.name!r}: needs exactly one {role} finger")
+    listed: set[str] = set()
     for f in model.fingers:
-        for name in f.joints:
-            if name not in names:
-                raise ValueError(f"finger {f.role!r}: unknown joint {name!r}")
-        if f.tip_link not in links:
-            raise ValueError(f"finger {f.role!r}: unknown tip link {f.tip_link!r}")
+        where = f"finger {f.name!r}"
+        if f.role not in (*FINGER_ROLES, REST_ROLE):
+            raise ValueError(f"{where}: role {f.role!r} is not one of {FINGER_ROLES} or 'rest'")
+        if not (len(f.joints) == len(f.functions) == len(f.rest)) or not f.joints:
+            raise ValueError(f"{where}: joints, functions and rest angles must pair up")
+        for name, function, rest in zip(f.joints, f.functions, f.rest, strict=True):
+            joint = by_name.get(name)
+            if joint is None or joint.type != "revolute":
+                raise ValueError(f"{where}: {name!r} is not a revolute joint of the hand")
+            if name in listed:
+                raise ValueError(f"{where}: joint {name!r} belongs to two fingers")
+            listed.add(name)
+            if function not in JOINT_FUNCTIONS:
+                raise ValueError(f"{where}: joint {name!r} function {function!r} unknown")
+            if not joint.lower <= rest <= joint.upper:
+                raise ValueError(f"{where}: rest angle {rest} of {name!r} is outside its limits")
+        for parent, child in zip(f.joints, f.joints[1:], strict=False):
+            if not _descends(by_name, by_name[child], by_name[parent].child):
+                raise ValueError(f"{where}: {child!r} does not follow {parent!r} in the chain")
+        if f.role in FINGER_ROLES and f.tip is None:
+            raise ValueError(f"{where}: a {f.role} finger needs a fingertip sphere")
+        if f.tip is not None:
+            if f.tip.link not in links:
+                raise ValueError(f"{where}: unknown tip link {f.tip.link!r}")
+            if not f.tip.radius > 0:
+                raise ValueError(f"{where}: tip radius must be > 0, got {f.tip.radius}")
     if model.reference_joint not in names:
         raise ValueError(f"reference joint {model.reference_joint!r} is not in the tree")
     for b in model.boxes:
         if b.link not in links:
             raise ValueError(f"collision box on unknown link {b.link!r}")
-    if not model.tip_radius > 0:
-        raise ValueError(f"tip radius must be > 0, got {model.tip_radius}")
+
+
+def _descends(by_name: dict[str, JointSpec], joint: JointSpec, link: str) -> bool:
+    """Whether ``joint`` hangs from ``link`` through fixed joints only."""
+    current = joint.parent
+    while current != link:
+        parent = next((j for j in by_name.values() if j.child == current), None)
+        if parent is None or parent.type != "fixed":
+            return False
+        current = parent.parent
+    return True
+
+
+def _hands_folder() -> Any:
+    return resources.files("service.hands")
 
 
 def available_hands() -> list[str]:
     """Names of the hand models shipped with the service."""
-    folder = resources.files("service.hands")
-    return sorted(
-        p.name.removesuffix(".json") for p in folder.iterdir() if p.name.endswith(".json")
-    )
+    return sorted(p.name for p in _hands_folder().iterdir() if p.joinpath("model.json").is_file())
+
+
+def shipped_file(name: str, filename: str) -> str:
+    """The text of one file shipped with a hand (its URDF, mapping, licence or model)."""
+    if name not in available_hands():
+        raise KeyError(f"unknown hand {name!r}; available: {', '.join(available_hands())}")
+    return str(_hands_folder().joinpath(name, filename).read_text())
 
 
 def load_hand(name: str) -> HandModel:
     """Load a shipped hand model by name; ``KeyError`` if there is none."""
-    if name not in available_hands():
-        raise KeyError(f"unknown hand {name!r}; available: {', '.join(available_hands())}")
-    text = resources.files("service.hands").joinpath(f"{name}.json").read_text()
-    return HandModel.from_json(text)
+    return HandModel.from_json(shipped_file(name, "model.json"))

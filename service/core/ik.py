@@ -9,6 +9,7 @@ are in docs/geometry.md; each function below names the one it applies.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -16,22 +17,28 @@ from numba import njit
 from service.core.kernels import (
     joint_quality,
 )
-from service.core.structure import THUMB_SCAN, FloatArray, HandArrays
+from service.core.structure import RANGE_MARGIN, THUMB_SCAN, FloatArray, HandArrays, IntArray
 
-# Output row layout of solve_one (a flat float64 row keeps the compiled interface small).
-Q0 = 0  # 16 joint angles, URDF order
-WPOS = 16  # wrist (root link) position in O, 3
-WROT = 19  # wrist rotation in O, 3x3 row-major
-WANG = 28  # Θ_H-4, Θ_H-5, Θ_H-6
-TANG = 31  # Θ_F-11, Θ_F-12 per finger T, I, M, R (8)
-TIPS = 39  # fingertip centres in O, 4x3
-CONT = 51  # contact points in O, 4x3
-QUAL = 63  # q, q_hand, q_fingertips, q_height
-HALLOW = 67  # allowed height
-STATUS = 68  # 0 ok, else the first step that failed (see STATUS_TEXT)
-INLIM = 69  # 1.0 when every joint and fingertip angle is within its range
-REF = 70  # the reference point P_T-C used, 3
-ROW = 73
+# Output row layout of solve_one (a flat float64 row keeps the compiled interface small); the
+# hand's joint angles come last, so the row is Q0 + n floats for a hand of n joints.
+WPOS = 0  # wrist (root link) position in O, 3
+WROT = 3  # wrist rotation in O, 3x3 row-major
+WANG = 12  # Θ_H-4, Θ_H-5, Θ_H-6
+TANG = 15  # Θ_F-11, Θ_F-12 per finger T, I, M, R (8)
+TIPS = 23  # fingertip centres in O, 4x3
+CONT = 35  # contact points in O, 4x3
+QUAL = 47  # q, q_hand, q_fingertips, q_height
+HALLOW = 51  # allowed height
+STATUS = 52  # 0 ok, else the first step that failed (see STATUS_TEXT)
+INLIM = 53  # 1.0 when every joint and fingertip angle is within its range
+REF = 54  # the reference point P_T-C used, 3
+Q0 = 57  # the joint angles, URDF order
+
+
+def row_size(n_joints: int) -> int:
+    """Length of a solver row for a hand of ``n_joints`` actuated joints."""
+    return Q0 + n_joints
+
 
 OK, MIDDLE_UNREACHABLE, NO_WRIST_ORIENTATION, THUMB_UNREACHABLE = 0, 1, 2, 3
 INDEX_UNREACHABLE, RING_UNREACHABLE, BAD_INPUT = 4, 5, 6
@@ -42,25 +49,54 @@ HEIGHT_TOL = 1e-12  # m: round-off allowance on "allowed height >= desired heigh
 
 
 @njit(cache=True, nogil=True)
+def is_valid(status: Any, in_limits: Any, allowed: Any, height: Any) -> Any:
+    """The one definition of a valid configuration: solved, every joint and fingertip angle
+    within its range, and the desired height free inside the hand. From a row's STATUS, INLIM
+    and HALLOW and the desired height; scalars (compiled callers, one answer) or arrays (a
+    batch) alike."""
+    return (status == OK) & (in_limits > 0.5) & (allowed >= height - HEIGHT_TOL)
+
+
+@njit(cache=True, nogil=True)
 def _wrap(a: float) -> float:
     return math.atan2(math.sin(a), math.cos(a))
 
 
-@njit(cache=True, nogil=True)
-def _flex_sum(lengths: FloatArray, phi: float) -> tuple[float, float, float, float]:
-    """Equal-flexion tip (x, z) in the first flexion frame and its derivative in phi."""
-    s1 = math.sin(phi)
-    c1 = math.cos(phi)
-    s2 = 2.0 * s1 * c1  # multiple-angle identities: one sin/cos pair per evaluation
-    c2 = c1 * c1 - s1 * s1
-    s3 = s1 * (3.0 - 4.0 * s1 * s1)
-    c3 = c1 * (4.0 * c1 * c1 - 3.0)
-    l1, l2, l3 = lengths[1], lengths[2], lengths[3]
-    x = l1 * s1 + l2 * s2 + l3 * s3
-    z = l1 * c1 + l2 * c2 + l3 * c3
-    dx = l1 * c1 + 2.0 * l2 * c2 + 3.0 * l3 * c3
-    dz = -(l1 * s1 + 2.0 * l2 * s2 + 3.0 * l3 * s3)
+# The helpers called many times per configuration take a finger's arrays, not the whole
+# HandArrays: numba passes that tuple of ~40 arrays by value, and copying it at every call of a
+# small helper cost more than the helper (2 Newton steps: 0.54 µs with it, 0.14 µs without).
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _flex_sum_cs(
+    vec: FloatArray, count: int, c1: float, s1: float
+) -> tuple[float, float, float, float]:
+    """Equal-flexion tip (x, z) in a finger's canonical frame and its derivative in phi, from
+    phi's cosine and sine; ``vec`` (K, 2) its links, ``count`` how many. Link k (from flexion
+    joint k to the next, or to the tip centre) turns by k·phi."""
+    ck = 1.0
+    sk = 0.0
+    x = 0.0
+    z = 0.0
+    dx = 0.0
+    dz = 0.0
+    for k in range(count):
+        ck, sk = ck * c1 - sk * s1, sk * c1 + ck * s1  # angle addition: cos, sin of (k+1)·phi
+        lx = vec[k, 0]
+        lz = vec[k, 1]
+        px = lx * ck + lz * sk
+        pz = lz * ck - lx * sk
+        x += px
+        z += pz
+        dx += (k + 1) * pz
+        dz -= (k + 1) * px
     return x, z, dx, dz
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _flex_sum(vec: FloatArray, count: int, phi: float) -> tuple[float, float, float, float]:
+    """:func:`_flex_sum_cs` at the angle phi."""
+    return _flex_sum_cs(vec, count, math.cos(phi), math.sin(phi))
 
 
 @njit(cache=True, nogil=True)
@@ -75,19 +111,61 @@ def flex_from_distance(hand: HandArrays, f: int, distance: float) -> tuple[bool,
     n = table_d.shape[0]
     if distance < table_d[0] or distance > table_d[n - 1]:
         return False, 0.0
-    i = min(max(np.searchsorted(table_d, distance) - 1, 0), n - 2)
+    lo = 0
+    hi = n - 1
+    while hi - lo > 1:  # bisection: numba's searchsorted costs ~0.4 µs a call here
+        mid = (lo + hi) // 2
+        if table_d[mid] <= distance:
+            lo = mid
+        else:
+            hi = mid
+    i = lo
     t = (distance - table_d[i]) / (table_d[i + 1] - table_d[i])
     phi = table_phi[i] + t * (table_phi[i + 1] - table_phi[i])
     c = hand.flex_centre[f]
-    lengths = hand.finger_len[f]
+    vec = hand.flex_vec[f]
+    count = hand.flex_count[f]
+    oy = hand.flex_y0[f] - c[1]
+    off = oy * oy
     for _ in range(2):  # from ~1e-6 rad: 1e-12 after one step, round-off after two
-        x, z, dx, dz = _flex_sum(lengths, phi)
-        g = (x - c[0]) ** 2 + c[1] ** 2 + (z - c[2]) ** 2 - distance * distance
+        x, z, dx, dz = _flex_sum(vec, count, phi)
+        ox = x - c[0]
+        oz = z - c[2]
+        g = ox * ox + off + oz * oz - distance * distance
         dg = 2.0 * ((x - c[0]) * dx + (z - c[2]) * dz)
         if dg == 0.0:
             break
         phi -= g / dg
     return True, phi
+
+
+@njit(cache=True, nogil=True, inline="always")
+def set_flexion(
+    fq: IntArray, sign: FloatArray, count: int, first: float, phi: float, q: FloatArray
+) -> None:
+    """A finger's URDF flexion angles (joint indices ``fq``, signs, ``count`` of them): the
+    first joint at ``first``, the others at phi."""
+    q[fq[0]] = sign[0] * first
+    for k in range(1, count):
+        q[fq[k]] = sign[k] * phi
+
+
+@njit(cache=True, nogil=True)
+def flex_point(hand: HandArrays, f: int, phi: float, out: FloatArray) -> None:
+    """Finger ``f``'s tip centre at equal flexion phi, in its chain's frame (root or thumb)."""
+    chain = (hand.flex_vec[f], hand.flex_count[f], hand.flex_y0[f], hand.flex_origin[f],
+             hand.flex_frame[f])  # fmt: skip
+    flex_point_cs(chain, math.cos(phi), math.sin(phi), out)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def flex_point_cs(chain: Any, c1: float, s1: float, out: FloatArray) -> None:
+    """:func:`flex_point` from the flexion angle's cosine and sine; ``chain`` is a finger's
+    (flex_vec, flex_count, flex_y0, flex_origin, flex_frame)."""
+    vec, count, y, o, m = chain
+    x, z, _, _ = _flex_sum_cs(vec, count, c1, s1)
+    for i in range(3):
+        out[i] = o[i] + m[i, 0] * x + m[i, 1] * y + m[i, 2] * z
 
 
 @njit(cache=True, nogil=True)
@@ -128,136 +206,232 @@ def wrist_rotation(th4: float, th5: float, base: FloatArray, out: FloatArray) ->
             out[i, j] = m[i][0] * base[0, j] + m[i][1] * base[1, j] + m[i][2] * base[2, j]
 
 
-@njit(cache=True, nogil=True)
-def _thumb_residual(
-    geom: FloatArray, a: float, rho2: float, s1: float, c1: float
-) -> tuple[bool, float, float, float, float]:
-    """Thumb equation F and dF/dphi at the flexion with sine s1 and cosine c1.
+@njit(cache=True, nogil=True, inline="always")
+def _dot(a: FloatArray, b: FloatArray) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
-    Also returns gx·sin Θ13 (s) and the tip's offset along the roll axis (gz).
+
+@njit(cache=True, nogil=True, inline="always")
+def _thumb_chain(hand: HandArrays) -> Any:
+    """The thumb's flexion chain, as :func:`flex_point_cs` reads it."""
+    return (hand.flex_vec[0], hand.flex_count[0], hand.flex_y0[0], hand.flex_origin[0],
+            hand.flex_frame[0])  # fmt: skip
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _thumb_residuals(
+    chain: Any, a: FloatArray, cp: float, sp: float, c: FloatArray, g: FloatArray
+) -> tuple[bool, float, float, float, float, float, float]:
+    """The thumb's equation at flexion phi (cosine ``cp``, sine ``sp``) on both branches of
+    the rotation joint.
+
+    The reference joint keeps the tip's coordinate along its axis and its distance from
+    P_T-C. The first fixes the rotation joint: A·cos θ + B·sin θ = d, two branches
+    θ = atan2(B, A) ± acos(d / √(A² + B²)); the second is the residual F = |u|² - |t|² of the
+    tip u, in closed form in cos θ and sin θ (no trigonometry past phi's). ``c`` holds the
+    constants of one target (see :func:`thumb_ik`); ``g`` is scratch for the tip in the
+    rotation joint's frame; ``chain`` the thumb's flexion chain (:func:`flex_point_cs`) and
+    ``a`` the rotation joint's axis. Returns ok, F for σ = +1 and -1, then A, B, d, √(r² - d²).
     """
-    l13, l14, l15 = geom[4], geom[5], geom[6]
-    s2 = 2.0 * s1 * c1
-    c2 = c1 * c1 - s1 * s1
-    gx = l14 * s1 + l15 * s2
-    gz = l13 + l14 * c1 + l15 * c2
-    dgx = l14 * c1 + 2 * l15 * c2
-    dgz = -l14 * s1 - 2 * l15 * s2
-    r2 = gx * gx - a * a
-    if r2 <= 0.0:
-        return False, 0.0, 0.0, 0.0, 0.0
-    root = math.sqrt(r2)
-    s = root if gx >= 0.0 else -root
-    ds = gx * dgx / s
-    yy = geom[2] + s
-    zz = geom[3] + gz
-    return True, yy * yy + zz * zz - rho2, 2 * yy * ds + 2 * zz * dgz, s, gz
+    flex_point_cs(chain, cp, sp, g)
+    ag = _dot(a, g)
+    cx = a[1] * g[2] - a[2] * g[1]
+    cy = a[2] * g[0] - a[0] * g[2]
+    cz = a[0] * g[1] - a[1] * g[0]
+    big_a = c[0] * g[0] + c[1] * g[1] + c[2] * g[2] - ag * c[6]
+    big_b = c[0] * cx + c[1] * cy + c[2] * cz
+    d = c[8] - ag * c[6]
+    r2 = big_a * big_a + big_b * big_b
+    s2 = r2 - d * d
+    if r2 < 1e-30 or s2 < 0.0:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    root = math.sqrt(s2)
+    e1 = c[3] * g[0] + c[4] * g[1] + c[5] * g[2] - ag * c[7]
+    e2 = c[3] * cx + c[4] * cy + c[5] * cz
+    const = c[9] + _dot(g, g) + 2.0 * ag * c[7]
+    cos_p = (big_a * d - big_b * root) / r2
+    sin_p = (big_b * d + big_a * root) / r2
+    cos_m = (big_a * d + big_b * root) / r2
+    sin_m = (big_b * d - big_a * root) / r2
+    f_plus = const + 2.0 * (e1 * cos_p + e2 * sin_p)
+    f_minus = const + 2.0 * (e1 * cos_m + e2 * sin_m)
+    return True, f_plus, f_minus, big_a, big_b, d, root
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _thumb_branch(
+    chain: Any, a: FloatArray, phi: float, sigma: float, c: FloatArray, g: FloatArray
+) -> tuple[bool, float]:
+    cp, sp = math.cos(phi), math.sin(phi)
+    ok, f_plus, f_minus, _, _, _, _ = _thumb_residuals(chain, a, cp, sp, c, g)
+    return ok, f_plus if sigma > 0.0 else f_minus
 
 
 @njit(cache=True, nogil=True)
-def _thumb_at(
-    geom: FloatArray, a: float, rho2: float, phi: float
-) -> tuple[bool, float, float, float, float]:
-    return _thumb_residual(geom, a, rho2, math.sin(phi), math.cos(phi))
+def _thumb_root(
+    chain: Any, a: FloatArray, xa: float, fa: float, xb: float, fb: float, sigma: float,
+    c: FloatArray, g: FloatArray,
+) -> tuple[bool, float]:  # fmt: skip
+    """Refine a sign change of branch ``sigma`` between xa and xb (Illinois)."""
+    side = 0
+    x = xb
+    for _ in range(40):
+        if fb == fa:
+            break
+        x = xb - fb * (xb - xa) / (fb - fa)
+        okx, fx = _thumb_branch(chain, a, x, sigma, c, g)
+        if not okx:
+            x = 0.5 * (xa + xb)
+            okx, fx = _thumb_branch(chain, a, x, sigma, c, g)
+            if not okx:
+                return False, x
+        if abs(fx) < 1e-15 or abs(xb - xa) < 1e-13:
+            break
+        if fx * fb < 0.0:
+            xa, fa = xb, fb
+            side = 0
+        else:
+            fa = fa * 0.5 if side == 1 else fa
+            side = 1
+        xb, fb = x, fx
+    okx, fx = _thumb_branch(chain, a, x, sigma, c, g)
+    return okx and abs(fx) < 1e-10, x
 
 
 @njit(cache=True, nogil=True)
-def thumb_ik(
-    hand: HandArrays, target: FloatArray, decay: float
-) -> tuple[bool, float, float, float]:
-    """Step (iv): thumb angles (Θ_T-7, Θ_T-8, flexion) reaching ``target`` (joint-frame, 3).
+def _thumb_angles(
+    hand: HandArrays, phi: float, sigma: float, c: FloatArray, target: FloatArray,
+    g: FloatArray,
+) -> tuple[float, float]:  # fmt: skip
+    """The reference and rotation joints' angles at a root phi of branch ``sigma``."""
+    chain = _thumb_chain(hand)
+    a = hand.thumb_turn_axis
+    _, _, _, big_a, big_b, d, root = _thumb_residuals(chain, a, math.cos(phi), math.sin(phi), c, g)
+    r2 = big_a * big_a + big_b * big_b
+    cos_t = (big_a * d - sigma * big_b * root) / r2
+    sin_t = (big_b * d + sigma * big_a * root) / r2
+    turn = math.atan2(sin_t, cos_t)
+    ag = _dot(a, g)
+    cx = a[1] * g[2] - a[2] * g[1]
+    cy = a[2] * g[0] - a[0] * g[2]
+    cz = a[0] * g[1] - a[1] * g[0]
+    w0 = g[0] * cos_t + cx * sin_t + a[0] * ag * (1.0 - cos_t)
+    w1 = g[1] * cos_t + cy * sin_t + a[1] * ag * (1.0 - cos_t)
+    w2 = g[2] * cos_t + cz * sin_t + a[2] * ag * (1.0 - cos_t)
+    rot = hand.thumb_turn_rot
+    p = hand.thumb_turn_pos
+    u0 = p[0] + rot[0, 0] * w0 + rot[0, 1] * w1 + rot[0, 2] * w2
+    u1 = p[1] + rot[1, 0] * w0 + rot[1, 1] * w1 + rot[1, 2] * w2
+    u2 = p[2] + rot[2, 0] * w0 + rot[2, 1] * w1 + rot[2, 2] * w2
+    # the reference joint turns u onto the target about its axis
+    ax = hand.thumb_axis
+    along = (ax[0] * u0 + ax[1] * u1 + ax[2] * u2) * _dot(ax, target)
+    kx = u1 * target[2] - u2 * target[1]
+    ky = u2 * target[0] - u0 * target[2]
+    kz = u0 * target[1] - u1 * target[0]
+    base = math.atan2(
+        ax[0] * kx + ax[1] * ky + ax[2] * kz,
+        u0 * target[0] + u1 * target[1] + u2 * target[2] - along,
+    )
+    return base, turn
 
-    Rule: the two flexion joints are equal (the paper's equal-flexion relation). The base joint
-    turns about an axis through P_T-C, so it keeps the target's x and its radius about that
-    axis; the roll joint and the flexion must produce both, a one-dimensional equation in the
-    flexion angle. It is scanned for sign changes and each root refined (Illinois); the root
-    whose angles score best in the quality measure is kept.
+
+@njit(cache=True, nogil=True)
+def thumb_ik(hand: HandArrays, target: FloatArray, decay: float, q: FloatArray) -> bool:
+    """Step (iv): thumb angles reaching ``target`` (reference joint's origin frame, 3).
+
+    Rule: the flexion joints are equal (the paper's equal-flexion relation). The reference
+    joint turns about an axis through P_T-C, so it keeps the target's coordinate along that
+    axis and its distance from P_T-C; the rotation joint (two branches, closed form) and the
+    flexion must produce both: a one-dimensional equation in the flexion angle per branch.
+    It is scanned for sign changes and each root refined (Illinois); the root whose angles
+    score best in the quality measure is kept. Writes the thumb's angles into ``q``.
     """
-    geom = hand.thumb_geom
     lim = hand.limits
-    tq = hand.finger_q[0]
-    a = target[0] - geom[1]
-    rho2 = target[1] * target[1] + target[2] * target[2]
+    ax = hand.thumb_axis
+    rot = hand.thumb_turn_rot
+    p = hand.thumb_turn_pos
+    c = np.empty(10)
+    for i in range(3):  # the reference axis b and the rotation joint's offset e, in its frame
+        c[i] = rot[0, i] * ax[0] + rot[1, i] * ax[1] + rot[2, i] * ax[2]
+        c[3 + i] = rot[0, i] * p[0] + rot[1, i] * p[1] + rot[2, i] * p[2]
+    a = hand.thumb_turn_axis
+    c[6] = a[0] * c[0] + a[1] * c[1] + a[2] * c[2]
+    c[7] = a[0] * c[3] + a[1] * c[4] + a[2] * c[5]
+    c[8] = _dot(ax, target) - _dot(ax, p)  # what the rotation joint must give along the axis
+    c[9] = _dot(p, p) - _dot(target, target)
+    g = np.empty(3)
+    chain = _thumb_chain(hand)
+    turn_axis = hand.thumb_turn_axis
     lo, hi = hand.thumb_scan[0], hand.thumb_scan[1]
     step = (hi - lo) / THUMB_SCAN
+    tq = hand.thumb_q
+    fq = hand.flex_q[0]
+    fs = hand.flex_sign[0]
+    n_flex = hand.flex_count[0]
     best_q = -1.0
-    out12 = 0.0
-    out13 = 0.0
-    outphi = 0.0
-    # the scan steps sin/cos by angle addition: one rotation instead of two calls per cell
+    best_base = 0.0
+    best_turn = 0.0
+    best_phi = 0.0
+    # the scan steps cos/sin by angle addition: one rotation instead of two calls per cell
     sd = math.sin(step)
     cd = math.cos(step)
     sp = math.sin(lo)
     cp = math.cos(lo)
-    ok_prev, f_prev, _, _, _ = _thumb_residual(geom, a, rho2, sp, cp)
+    turn_lo = lim[tq[1], 0] - RANGE_MARGIN
+    turn_hi = lim[tq[1], 1] + RANGE_MARGIN
+    ok_prev, fp_prev, fm_prev, a_prev, b_prev, d_prev, r_prev = _thumb_residuals(
+        chain, turn_axis, cp, sp, c, g
+    )
     for i in range(1, THUMB_SCAN + 1):
         x1 = lo + i * step
-        sp, cp = sp * cd + cp * sd, cp * cd - sp * sd
-        ok1, f1, _, _, _ = _thumb_residual(geom, a, rho2, sp, cp)
-        if ok_prev and ok1 and f_prev * f1 <= 0.0:
-            xa, fa, xb, fb = x1 - step, f_prev, x1, f1
-            side = 0
-            x = xb
-            for _ in range(40):
-                if fb == fa:
-                    break
-                x = xb - fb * (xb - xa) / (fb - fa)
-                okx, fx, _, _, _ = _thumb_at(geom, a, rho2, x)
-                if not okx:
-                    x = 0.5 * (xa + xb)
-                    okx, fx, _, _, _ = _thumb_at(geom, a, rho2, x)
-                    if not okx:
-                        break
-                if abs(fx) < 1e-15 or abs(xb - xa) < 1e-13:
-                    break
-                if fx * fb < 0.0:
-                    xa, fa = xb, fb
-                    side = 0
-                else:
-                    fa = fa * 0.5 if side == 1 else fa
-                    side = 1
-                xb, fb = x, fx
-            okx, fx, _, s, gz = _thumb_at(geom, a, rho2, x)
-            if okx and abs(fx) < 1e-10:
-                gx = geom[5] * math.sin(x) + geom[6] * math.sin(2 * x)
-                q13 = math.atan2(s / gx, a / gx)
-                fy = geom[2] + s
-                fz = geom[3] + gz
-                q12 = _wrap(geom[0] * (math.atan2(target[2], target[1]) - math.atan2(fz, fy)))
-                score = (
-                    joint_quality(q12, lim[tq[0], 0], lim[tq[0], 1], decay)
-                    * joint_quality(q13, lim[tq[1], 0], lim[tq[1], 1], decay)
-                    * joint_quality(x, lim[tq[2], 0], lim[tq[2], 1], decay)
-                    * joint_quality(x, lim[tq[3], 0], lim[tq[3], 1], decay)
+        cp, sp = cp * cd - sp * sd, sp * cd + cp * sd
+        ok1, fp1, fm1, a1, b1, d1, r1 = _thumb_residuals(chain, turn_axis, cp, sp, c, g)
+        if ok_prev and ok1:
+            for sigma in (1.0, -1.0):
+                fa = fp_prev if sigma > 0.0 else fm_prev
+                fb = fp1 if sigma > 0.0 else fm1
+                if fa * fb > 0.0:
+                    continue
+                # a branch whose rotation angle lies past its range (and the margin the
+                # search climbs back from) at both ends of the cell holds no usable root
+                t0 = math.atan2(
+                    b_prev * d_prev + sigma * a_prev * r_prev,
+                    a_prev * d_prev - sigma * b_prev * r_prev,
                 )
+                t1 = math.atan2(b1 * d1 + sigma * a1 * r1, a1 * d1 - sigma * b1 * r1)
+                if not (turn_lo <= t0 <= turn_hi or turn_lo <= t1 <= turn_hi):
+                    continue
+                found, x = _thumb_root(chain, turn_axis, x1 - step, fa, x1, fb, sigma, c, g)
+                if not found:
+                    continue
+                base, turn = _thumb_angles(hand, x, sigma, c, target, g)
+                score = joint_quality(base, lim[tq[0], 0], lim[tq[0], 1], decay)
+                score *= joint_quality(turn, lim[tq[1], 0], lim[tq[1], 1], decay)
+                for k in range(n_flex):
+                    j = fq[k]
+                    score *= joint_quality(fs[k] * x, lim[j, 0], lim[j, 1], decay)
                 if score > best_q:
                     best_q = score
-                    out12, out13, outphi = q12, q13, x
-        ok_prev, f_prev = ok1, f1
-    return best_q >= 0.0, out12, out13, outphi
+                    best_base, best_turn, best_phi = base, turn, x
+        ok_prev, fp_prev, fm_prev = ok1, fp1, fm1
+        a_prev, b_prev, d_prev, r_prev = a1, b1, d1, r1
+    if best_q < 0.0:
+        return False
+    q[tq[0]] = best_base
+    q[tq[1]] = best_turn
+    set_flexion(hand.flex_q[0], hand.flex_sign[0], n_flex, best_phi, best_phi, q)
+    return True
 
 
-@njit(cache=True, nogil=True)
-def hand_scratch_rot(
-    a: FloatArray, b: FloatArray
-) -> tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]:
-    """a @ b for 3x3 matrices, as nested tuples (no allocation)."""
-    r0 = (
-        a[0, 0] * b[0, 0] + a[0, 1] * b[1, 0] + a[0, 2] * b[2, 0],
-        a[0, 0] * b[0, 1] + a[0, 1] * b[1, 1] + a[0, 2] * b[2, 1],
-        a[0, 0] * b[0, 2] + a[0, 1] * b[1, 2] + a[0, 2] * b[2, 2],
+@njit(cache=True, nogil=True, inline="always")
+def _rotate(m: FloatArray, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """m @ (x, y, z) for a 3x3 ``m``, as scalars."""
+    return (
+        m[0, 0] * x + m[0, 1] * y + m[0, 2] * z,
+        m[1, 0] * x + m[1, 1] * y + m[1, 2] * z,
+        m[2, 0] * x + m[2, 1] * y + m[2, 2] * z,
     )
-    r1 = (
-        a[1, 0] * b[0, 0] + a[1, 1] * b[1, 0] + a[1, 2] * b[2, 0],
-        a[1, 0] * b[0, 1] + a[1, 1] * b[1, 1] + a[1, 2] * b[2, 1],
-        a[1, 0] * b[0, 2] + a[1, 1] * b[1, 2] + a[1, 2] * b[2, 2],
-    )
-    r2 = (
-        a[2, 0] * b[0, 0] + a[2, 1] * b[1, 0] + a[2, 2] * b[2, 0],
-        a[2, 0] * b[0, 1] + a[2, 1] * b[1, 1] + a[2, 2] * b[2, 1],
-        a[2, 0] * b[0, 2] + a[2, 1] * b[1, 2] + a[2, 2] * b[2, 2],
-    )
-    return (r0, r1, r2)
 
 
 @njit(cache=True, nogil=True)
@@ -269,40 +443,38 @@ def finger_on_face(
     wrist_pos: FloatArray,
     q: FloatArray,
 ) -> bool:
-    """Step (vii) for index or ring: spread 0, contact on the fingers' face x = w/2 + r.
+    """Step (vii) for index or ring: abduction at rest, contact on the face x = face_x.
 
-    Rule: with the spread joint at 0 the finger moves in one plane; the fingertip target is
-    where that plane cuts the line x = w/2 + r, z = 0. The equal-flexion relation on the
-    distance from the first flexion joint gives the flexion φ; the first flexion joint then
-    turns the whole finger onto the target (Θ8 = φ + Δ, Θ9 = Θ10 = φ).
+    Rule: with its abduction at rest the finger moves in one plane (its flexion axes are
+    parallel); the fingertip target is where that plane, shifted by the tip's offset off it,
+    cuts the line x = w/2 + r, z = 0. The equal-flexion relation on the in-plane distance from
+    the first flexion joint gives the flexion φ; the first flexion joint then turns the whole
+    finger onto the target (Θ8 = φ + Δ, Θ9 = Θ10 = φ).
     """
-    base_rot = hand.finger_base_rot[f]
-    base_pos = hand.finger_base_pos[f]
-    l0 = hand.finger_len[f, 0]
-    rf = hand_scratch_rot(wrist_rot, base_rot)
-    pb0 = wrist_pos[0] + wrist_rot[0, 0] * base_pos[0] + wrist_rot[0, 1] * base_pos[1]
-    pb0 += wrist_rot[0, 2] * base_pos[2]
-    pb1 = wrist_pos[1] + wrist_rot[1, 0] * base_pos[0] + wrist_rot[1, 1] * base_pos[1]
-    pb1 += wrist_rot[1, 2] * base_pos[2]
-    pb2 = wrist_pos[2] + wrist_rot[2, 0] * base_pos[0] + wrist_rot[2, 1] * base_pos[1]
-    pb2 += wrist_rot[2, 2] * base_pos[2]
-    pb = (pb0, pb1, pb2)
-    ny = rf[1][1]
-    if abs(ny) < 1e-9:
+    o = hand.flex_origin[f]
+    m = hand.flex_frame[f]
+    # the canonical frame's origin in O, and its axes x, y, z in O (scalars: numba allocates
+    # every small array, and a few allocations cost as much as this whole step)
+    ob0 = wrist_pos[0] + wrist_rot[0, 0] * o[0] + wrist_rot[0, 1] * o[1] + wrist_rot[0, 2] * o[2]
+    ob1 = wrist_pos[1] + wrist_rot[1, 0] * o[0] + wrist_rot[1, 1] * o[1] + wrist_rot[1, 2] * o[2]
+    ob2 = wrist_pos[2] + wrist_rot[2, 0] * o[0] + wrist_rot[2, 1] * o[1] + wrist_rot[2, 2] * o[2]
+    ex0, ex1, ex2 = _rotate(wrist_rot, m[0, 0], m[1, 0], m[2, 0])
+    ey0, ey1, ey2 = _rotate(wrist_rot, m[0, 1], m[1, 1], m[2, 1])
+    ez0, ez1, ez2 = _rotate(wrist_rot, m[0, 2], m[1, 2], m[2, 2])
+    if abs(ey1) < 1e-9:
         return False
-    y = pb[1] - (rf[0][1] * (face_x - pb[0]) + rf[2][1] * (0.0 - pb[2])) / ny
-    d0 = face_x - (pb[0] + rf[0][2] * l0)
-    d1 = y - (pb[1] + rf[1][2] * l0)
-    d2 = 0.0 - (pb[2] + rf[2][2] * l0)
-    ux = rf[0][0] * d0 + rf[1][0] * d1 + rf[2][0] * d2
-    uz = rf[0][2] * d0 + rf[1][2] * d1 + rf[2][2] * d2
+    # (target - ob)·ey = y0 with target = (face_x, y, 0)
+    y = ob1 + (hand.flex_y0[f] - ey0 * (face_x - ob0) - ey2 * (0.0 - ob2)) / ey1
+    d0 = face_x - ob0
+    d1 = y - ob1
+    d2 = 0.0 - ob2
+    ux = ex0 * d0 + ex1 * d1 + ex2 * d2
+    uz = ez0 * d0 + ez1 * d1 + ez2 * d2
     ok, phi = flex_from_distance(hand, f, math.hypot(ux, uz))
     if not ok:
         return False
-    x, z, _, _ = _flex_sum(hand.finger_len[f], phi)
-    fq = hand.finger_q[f]
-    q[fq[0]] = 0.0
-    q[fq[1]] = _wrap(phi + math.atan2(ux, uz) - math.atan2(x, z))
-    q[fq[2]] = phi
-    q[fq[3]] = phi
+    count = hand.flex_count[f]
+    x, z, _, _ = _flex_sum(hand.flex_vec[f], count, phi)
+    first = _wrap(phi + math.atan2(ux, uz) - math.atan2(x, z))
+    set_flexion(hand.flex_q[f], hand.flex_sign[f], count, first, phi, q)
     return True

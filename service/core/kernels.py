@@ -39,7 +39,7 @@ def axis_rotation(axis: FloatArray, angle: float, out: FloatArray) -> None:
 def link_poses(
     q: FloatArray, hand: HandArrays, rot: FloatArray, pos: FloatArray, work: FloatArray
 ) -> None:
-    """Poses of every link in the palm frame for joint angles ``q`` (16,).
+    """Poses of every link in the root frame for joint angles ``q`` (n,).
 
     Writes rotations into ``rot`` (L, 3, 3) and origins into ``pos`` (L, 3); ``work`` is a
     (2, 3, 3) scratch array.
@@ -81,7 +81,7 @@ def pose_scratch(hand: HandArrays) -> tuple[FloatArray, FloatArray, FloatArray]:
 
 @njit(cache=True, nogil=True)
 def link_poses_many(q: FloatArray, hand: HandArrays, out: FloatArray) -> None:
-    """Batch of :func:`link_poses`: ``q`` (n, 16) → ``out`` (n, L, 4, 4) palm-frame poses."""
+    """Batch of :func:`link_poses`: ``q`` (m, n) → ``out`` (m, L, 4, 4) root-frame poses."""
     n_links = hand.link_parent.shape[0]
     rot, pos, work = pose_scratch(hand)
     for s in range(q.shape[0]):
@@ -94,8 +94,8 @@ def link_poses_many(q: FloatArray, hand: HandArrays, out: FloatArray) -> None:
 
 
 def link_poses_batch(q: FloatArray, hand: HandArrays) -> FloatArray:
-    """Palm-frame poses (n, L, 4, 4) of every link for joint angles ``q`` (n, 16)."""
-    q = np.ascontiguousarray(q, dtype=np.float64).reshape(-1, 16)
+    """Root-frame poses (m, L, 4, 4) of every link for joint angles ``q`` (m, n)."""
+    q = np.ascontiguousarray(q, dtype=np.float64).reshape(-1, hand.limits.shape[0])
     out = np.empty((q.shape[0], hand.link_parent.shape[0], 4, 4))
     link_poses_many(q, hand, out)
     return out

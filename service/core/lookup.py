@@ -13,7 +13,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from service.core.ik import HALLOW, HEIGHT_TOL, INLIM, NO_REGION, OK, ROW, STATUS
+from service.core.ik import HALLOW, INLIM, NO_REGION, STATUS, is_valid
 from service.core.kernels import pose_scratch
 from service.core.steps import solve_one
 from service.core.structure import FloatArray, HandArrays
@@ -143,7 +143,7 @@ def table_solve_many(
     valid: np.ndarray,
 ) -> None:
     """For each object: its region, P_T-C from the surfaces, the configuration into ``out``
-    (n, ROW), the region index (-1: none, status NO_REGION) and validity."""
+    (n, Q0 + joints), the region index (-1: none, status NO_REGION) and validity."""
     rot, pos, work = pose_scratch(hand)
     tc = np.empty(3)
     for s in range(heights.shape[0]):
@@ -159,7 +159,7 @@ def table_solve_many(
         surface_point(t, r, h, w, tc)
         solve_one(h, w, tc, hand, decay, out[s], rot, pos, work)
         regions[s] = t.region_index[r]
-        valid[s] = out[s, STATUS] == OK and out[s, INLIM] > 0.5 and out[s, HALLOW] >= h - HEIGHT_TOL
+        valid[s] = is_valid(out[s, STATUS], out[s, INLIM], out[s, HALLOW], h)
 
 
 # table_solve_one's answer when it solves nothing (a region index is >= 0).
@@ -173,7 +173,7 @@ def table_solve_one(
     t: TableArrays, h: float, w: float, hand: HandArrays, decay: FloatArray, out: FloatArray
 ) -> int:
     """One object in one call (a request's whole table path): the region index with its
-    configuration in ``out`` (ROW,), or OUTSIDE_GRID, OUTSIDE_DOMAIN or NO_FITTED_REGION."""
+    configuration in ``out`` (Q0 + joints,), or OUTSIDE_GRID, OUTSIDE_DOMAIN or NO_FITTED_REGION."""
     in_grid, feasible, r = locate(t, h, w)
     if not in_grid:
         return OUTSIDE_GRID
@@ -193,7 +193,6 @@ __all__ = [
     "NO_REGION",
     "OUTSIDE_DOMAIN",
     "OUTSIDE_GRID",
-    "ROW",
     "TableArrays",
     "locate",
     "locate_many",

@@ -87,7 +87,7 @@ def optimal_configurations(
     else:
         start = np.ascontiguousarray(np.asarray(starts, dtype=float).reshape(n, 3))
     use = np.all(np.isfinite(start), axis=1)
-    out = np.empty((n, ik.ROW))
+    out = np.empty((n, ik.row_size(arrays.limits.shape[0])))
     evals = np.zeros(n, dtype=np.int64)
     final = np.zeros(n)
     start = np.where(use[:, None], start, 0.0)

@@ -10,7 +10,7 @@ from service.core import ik
 from service.core.hand_model import HandModel
 from service.core.quality import QualityParams
 from service.core.steps import solve_many
-from service.core.structure import FloatArray, HandArrays, arrays_for, hand_arrays
+from service.core.structure import FloatArray, HandArrays, arrays_for, arrays_for_model
 
 STATUS_TEXT = {
     ik.OK: "solved",
@@ -35,15 +35,15 @@ class Configurations:
 
     heights: FloatArray  # (n,)
     widths: FloatArray  # (n,)
-    rows: FloatArray  # (n, ROW) the kernels' packed output
+    rows: FloatArray  # (n, Q0 + joints) the kernels' packed output
 
     @property
     def n(self) -> int:
         return int(self.rows.shape[0])
 
     @property
-    def joints(self) -> FloatArray:  # (n, 16), URDF joint order
-        return self.rows[:, ik.Q0 : ik.Q0 + 16]
+    def joints(self) -> FloatArray:  # (n, joints), URDF joint order
+        return self.rows[:, ik.Q0 :]
 
     @property
     def wrist_position(self) -> FloatArray:  # (n, 3) root link origin in O
@@ -96,11 +96,9 @@ class Configurations:
     @property
     def valid(self) -> np.ndarray:
         """(n,) bool: solved, every angle within its range, and the desired height fits."""
-        return (
-            (self.status == ik.OK)
-            & self.within_limits
-            & (self.allowed_height >= self.heights - ik.HEIGHT_TOL)
-        )
+        r = self.rows
+        valid = ik.is_valid(r[:, ik.STATUS], r[:, ik.INLIM], r[:, ik.HALLOW], self.heights)
+        return np.asarray(valid, dtype=bool)
 
 
 def as_hand_arrays(hand: HandModel | HandArrays | str) -> HandArrays:
@@ -108,7 +106,7 @@ def as_hand_arrays(hand: HandModel | HandArrays | str) -> HandArrays:
         return hand
     if isinstance(hand, str):
         return arrays_for(hand)
-    return hand_arrays(hand)
+    return arrays_for_model(hand)
 
 
 def check_sizes(heights: object, widths: object) -> tuple[FloatArray, FloatArray]:
@@ -130,6 +128,6 @@ def solve_configurations(
     tc = np.ascontiguousarray(np.asarray(reference_points, dtype=float).reshape(-1, 3))
     if tc.shape[0] != h.shape[0]:
         raise ValueError(f"reference_points must have shape ({h.shape[0]}, 3), got {tc.shape}")
-    out = np.empty((h.shape[0], ik.ROW))
+    out = np.empty((h.shape[0], ik.row_size(arrays.limits.shape[0])))
     solve_many(h, w, tc, arrays, (params or QualityParams()).as_array(), out)
     return Configurations(h, w, out)

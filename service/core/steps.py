@@ -17,10 +17,10 @@ from service.core.ik import (
     MIDDLE_UNREACHABLE,
     NO_WRIST_ORIENTATION,
     OK,
+    Q0,
     QUAL,
     REF,
     RING_UNREACHABLE,
-    ROW,
     STATUS,
     TANG,
     THUMB_UNREACHABLE,
@@ -28,9 +28,10 @@ from service.core.ik import (
     WANG,
     WPOS,
     WROT,
-    _flex_sum,
     finger_on_face,
     flex_from_distance,
+    flex_point,
+    set_flexion,
     thumb_ik,
     wrist_angles,
     wrist_rotation,
@@ -71,7 +72,7 @@ def solve_one(
     pos: FloatArray,
     work: FloatArray,
 ) -> float:
-    """Solve one configuration into ``out`` (ROW,) and return its quality Q (0 if none).
+    """Solve one configuration into ``out`` (Q0 + n,) and return its quality Q (0 if none).
 
     ``decay`` (3,) holds the joint, fingertip and height decay rates; ``rot``/``pos``/``work``
     are scratch arrays for the link poses.
@@ -81,35 +82,25 @@ def solve_one(
     if not (height > 0.0 and width > 0.0 and math.isfinite(height) and math.isfinite(width)):
         _fail(out, BAD_INPUT)
         return 0.0
-    r = hand.constants[0]
-    face = 0.5 * width + r
-    q = out[0:16]
-    # (ii) middle finger: spread 0, equal flexion matching |P_M-S - P_T-C|
+    radius = hand.tip_radius
+    q = out[Q0 : Q0 + hand.limits.shape[0]]
+    q[:] = hand.rest
+    # (ii) middle finger: abduction at rest, equal flexion matching |P_M-S - P_T-C|
     v = np.empty(3)
-    v[0] = face - tc[0]
+    v[0] = 0.5 * width + radius[2] - tc[0]
     v[1] = -tc[1]
     v[2] = -tc[2]
     ok, phi = flex_from_distance(hand, 2, math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2))
     if not ok:
         _fail(out, MIDDLE_UNREACHABLE)
         return 0.0
-    mq = hand.finger_q[2]
-    q[mq[0]] = 0.0
-    q[mq[1]] = phi
-    q[mq[2]] = phi
-    q[mq[3]] = phi
-    # P_M-S in the palm straight from the equal-flexion sum (no full FK needed yet)
-    x, z, _, _ = _flex_sum(hand.finger_len[2], phi)
-    l0 = hand.finger_len[2, 0]
-    base_rot = hand.finger_base_rot[2]
+    set_flexion(hand.flex_q[2], hand.flex_sign[2], hand.flex_count[2], phi, phi, q)
+    # P_M-S in the root frame straight from the equal-flexion sum (no full FK needed yet)
+    p_ms = np.empty(3)
+    flex_point(hand, 2, phi, p_ms)
     d_palm = np.empty(3)
     for i in range(3):
-        d_palm[i] = (
-            hand.finger_base_pos[2, i]
-            + base_rot[i, 0] * x
-            + base_rot[i, 2] * (z + l0)
-            - hand.thumb_pos[i]
-        )
+        d_palm[i] = p_ms[i] - hand.thumb_pos[i]
     v0 = np.empty(3)
     for i in range(3):  # R0 @ d_palm, by hand: numba's @ goes through BLAS, slow at 3x3
         v0[i] = sum_row(hand.wrist_base, i, d_palm)
@@ -127,9 +118,9 @@ def solve_one(
     out[WANG] = th4
     out[WANG + 1] = th5
     out[WANG + 2] = 0.0
-    # (iv) thumb: target in the reference joint's frame
+    # (iv) thumb: target in the reference joint's origin frame
     t_obj = np.empty(3)
-    t_obj[0] = -face - wp[0]
+    t_obj[0] = -(0.5 * width + radius[0]) - wp[0]
     t_obj[1] = -wp[1]
     t_obj[2] = -wp[2]
     t_joint = np.zeros(3)
@@ -138,20 +129,14 @@ def solve_one(
         t_palm_i -= hand.thumb_pos[i]
         for j in range(3):
             t_joint[j] += hand.thumb_rot[i, j] * t_palm_i
-    ok, q12, q13, phi_t = thumb_ik(hand, t_joint, decay[0])
-    if not ok:
+    if not thumb_ik(hand, t_joint, decay[0], q):
         _fail(out, THUMB_UNREACHABLE)
         return 0.0
-    tq = hand.finger_q[0]
-    q[tq[0]] = q12
-    q[tq[1]] = q13
-    q[tq[2]] = phi_t
-    q[tq[3]] = phi_t
     # (vii) index and ring
-    if not finger_on_face(hand, 1, face, wr, wp, q):
+    if not finger_on_face(hand, 1, 0.5 * width + radius[1], wr, wp, q):
         _fail(out, INDEX_UNREACHABLE)
         return 0.0
-    if not finger_on_face(hand, 3, face, wr, wp, q):
+    if not finger_on_face(hand, 3, 0.5 * width + radius[3], wr, wp, q):
         _fail(out, RING_UNREACHABLE)
         return 0.0
     link_poses(q, hand, rot, pos, work)
@@ -171,37 +156,54 @@ def _score(
     wp: FloatArray,
 ) -> float:
     """Fingertip angles (v), contacts, allowed height and the three quality factors."""
-    r = hand.constants[0]
     lim = hand.limits
     inside = True
     q_hand = 1.0
-    for j in range(16):
-        q_hand *= joint_quality(out[j], lim[j, 0], lim[j, 1], decay[0])
-        if out[j] < lim[j, 0] - LIMIT_TOL or out[j] > lim[j, 1] + LIMIT_TOL:
+    for j in range(lim.shape[0]):
+        angle = out[Q0 + j]
+        if hand.scored[j] > 0.5:
+            q_hand *= joint_quality(angle, lim[j, 0], lim[j, 1], decay[0])
+        if hand.solved[j] > 0.5 and (
+            angle < lim[j, 0] - LIMIT_TOL or angle > lim[j, 1] + LIMIT_TOL
+        ):
             inside = False
     q_tips = 1.0
+    n = np.empty(3)
     for f in range(4):
         k = hand.tip_link[f]
         sign = 1.0 if f == 0 else -1.0  # contact normal: +x for the thumb, -x for the others
-        n0 = sign * (wr[0, 0] * rot[k, 0, 0] + wr[0, 1] * rot[k, 1, 0] + wr[0, 2] * rot[k, 2, 0])
-        n1 = sign * (wr[0, 0] * rot[k, 0, 1] + wr[0, 1] * rot[k, 1, 1] + wr[0, 2] * rot[k, 2, 1])
-        n2 = sign * (wr[0, 0] * rot[k, 0, 2] + wr[0, 1] * rot[k, 1, 2] + wr[0, 2] * rot[k, 2, 2])
-        th11 = math.atan2(n2, n0)
-        th12 = math.asin(min(1.0, max(-1.0, n1)))
+        frame = hand.tip_frame[f]
+        for c in range(3):  # the normal on the pad, side and tip axis of the fingertip
+            acc = 0.0
+            for i in range(3):
+                col = rot[k, i, 0] * frame[0, c] + rot[k, i, 1] * frame[1, c]
+                col += rot[k, i, 2] * frame[2, c]
+                acc += wr[0, i] * col
+            n[c] = sign * acc
+        th11 = math.atan2(n[2], n[0])
+        th12 = math.asin(min(1.0, max(-1.0, n[1])))
         out[TANG + 2 * f] = th11
         out[TANG + 2 * f + 1] = th12
         for i, angle in ((0, th11), (1, th12)):
-            lo = hand.constants[1 + 2 * i]
-            hi = hand.constants[2 + 2 * i]
+            lo = hand.tip_ranges[i, 0]
+            hi = hand.tip_ranges[i, 1]
             q_tips *= tip_quality(angle, lo, hi, decay[1])
             if angle < lo - LIMIT_TOL or angle > hi + LIMIT_TOL:
                 inside = False
+        centre = hand.tip_centre[f]
+        for i in range(3):
+            c_palm = pos[k, i]
+            for j in range(3):
+                c_palm += rot[k, i, j] * centre[j]
+            out[TIPS + 3 * f + i] = c_palm  # palm frame for now, O below
         for i in range(3):
             c = wp[i]
             for j in range(3):
-                c += wr[i, j] * pos[k, j]
-            out[TIPS + 3 * f + i] = c
-            out[CONT + 3 * f + i] = c + (sign * r if i == 0 else 0.0)
+                c += wr[i, j] * out[TIPS + 3 * f + j]
+            n[i] = c
+        for i in range(3):
+            out[TIPS + 3 * f + i] = n[i]
+            out[CONT + 3 * f + i] = n[i] + (sign * hand.tip_radius[f] if i == 0 else 0.0)
     h_allow = allowed_height(hand, 0.5 * width, wr, wp, rot, pos)
     q_height = height_quality(h_allow, height, decay[2])
     out[HALLOW] = h_allow
@@ -223,10 +225,10 @@ def solve_many(
     decay: FloatArray,
     out: FloatArray,
 ) -> None:
-    """Batch of :func:`solve_one`: (n,), (n,), (n, 3) → ``out`` (n, ROW)."""
+    """Batch of :func:`solve_one`: (n,), (n,), (n, 3) → ``out`` (n, Q0 + joints)."""
     rot, pos, work = pose_scratch(hand)
     for s in range(heights.shape[0]):
         solve_one(heights[s], widths[s], tcs[s], hand, decay, out[s], rot, pos, work)
 
 
-__all__ = ["ROW", "solve_many", "solve_one"]
+__all__ = ["solve_many", "solve_one"]

@@ -1,12 +1,20 @@
-"""Turn a :class:`HandModel` into the flat arrays the compiled kernels read.
+"""Turn a :class:`HandModel` into the canonical frames and flat arrays the kernels read.
 
-The solver relies on the paper's hand structure; this module checks a model has it and says
-which part does not:
-- index, middle, ring: a spread joint about local z, then three flexion joints about local y,
-  every link offset along local z (the Allegro layout);
-- thumb: a base joint about local ±x through the reference point P_T-C, a roll joint about
-  local z, then two flexion joints about local y, offsets along local z.
-It also tabulates the equal-flexion distance relations (paper step ii) once per hand.
+Every hand is reduced to the paper's structure, in frames derived from its model:
+- index, middle, ring: their abduction and rotation joints stay at rest, so the finger is a
+  planar chain of its flexion joints (their axes must be parallel at rest). A finger's
+  canonical frame has its origin at the first flexion joint, y along that joint's axis and
+  z towards the fingertip; each link is a vector in the x-z plane (any length and angle),
+  the tip may sit off the plane (a constant along y), and each joint's sign maps the common
+  flexion angle onto its URDF angle. Where the abduction sits in the chain (LEAP's comes after
+  the MCP flexion) does not matter while it stays at rest.
+- thumb: the reference joint first (its axis passes through P_T-C), then one rotation or
+  abduction joint, then flexion joints with parallel axes, expressed the same way in the
+  rotation joint's frame.
+- the fingertip sphere (centre, radius) and the fingertip's contact frame (pad normal, side,
+  tip axis) in the tip link, and the wrist's base rotation R0 from the palm normal and the
+  finger direction.
+The equal-flexion distance relations (paper step ii) are tabulated here once per hand.
 """
 
 from __future__ import annotations
@@ -18,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from service.core.hand_model import FINGER_ROLES, HandModel, JointSpec, load_hand
+from service.core.hand_model import FINGER_ROLES, FingerSpec, HandModel, JointSpec, load_hand
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -28,36 +36,57 @@ IntArray = NDArray[np.int64]
 RANGE_MARGIN = 0.35
 TABLE_SIZE = 1024  # equal-flexion table samples: interpolation error ~1e-6 rad before Newton
 THUMB_SCAN = 24  # thumb flexion scan cells: roots closer than ~0.1 rad would merge
+MAX_FLEX = 4  # flexion joints per finger the kernels hold
+# rad: flexion axes closer than this to parallel count as parallel. LEAP's URDF rounds π/2 to
+# 1.57079, which leaves its axes 9 µrad apart (fingertips within 0.6 µm of their targets).
+PARALLEL_TOL = 1e-5
 
 
 class HandArrays(NamedTuple):
-    """Numeric view of a hand for the kernels (palm-frame geometry, SI units)."""
+    """Numeric view of a hand for the kernels (root-link-frame geometry, SI units).
+
+    Finger rows are in :data:`FINGER_ROLES` order (thumb, index, middle, ring); n is the
+    number of actuated joints, K = :data:`MAX_FLEX`.
+    """
 
     link_parent: IntArray  # (L,) parent link index, -1 for the root
     link_rot: FloatArray  # (L, 3, 3) joint origin rotation in the parent link
     link_pos: FloatArray  # (L, 3) joint origin position in the parent link
     link_axis: FloatArray  # (L, 3) joint axis in the child frame
-    link_q: IntArray  # (L,) index into the 16-vector of joint angles, -1 if fixed
-    tip_link: IntArray  # (4,) link index of each fingertip, order T, I, M, R
+    link_q: IntArray  # (L,) index into the joint vector, -1 if fixed
     box_link: IntArray  # (B,) link of each collision box
     box_rot: FloatArray  # (B, 3, 3)
     box_pos: FloatArray  # (B, 3)
     box_half: FloatArray  # (B, 3) half edge lengths
-    limits: FloatArray  # (16, 2) joint ranges
-    finger_q: IntArray  # (4, 4) joint-vector index of each finger's joints, order T, I, M, R
-    finger_base_rot: FloatArray  # (4, 3, 3) spread-joint origin in the palm (T row unused)
-    finger_base_pos: FloatArray  # (4, 3)
-    finger_len: FloatArray  # (4, 4) l0 spread→flex1, l1, l2, l3 (flex3→tip); thumb: see below
+    limits: FloatArray  # (n, 2) joint ranges
+    scored: FloatArray  # (n,) 1 for the joints of the four grasping fingers (in Q_hand)
+    solved: FloatArray  # (n,) 1 for the joints the solver sets (tested against their ranges)
+    rest: FloatArray  # (n,) rest angles: where every joint the solver does not set stays
+    tip_link: IntArray  # (4,) link index of each fingertip
+    tip_centre: FloatArray  # (4, 3) sphere centre in the tip link
+    tip_radius: FloatArray  # (4,)
+    tip_frame: FloatArray  # (4, 3, 3) columns: pad normal, side, tip axis, in the tip link
+    tip_ranges: FloatArray  # (2, 2) ranges of Θ_F-11 and Θ_F-12
+    flex_count: IntArray  # (4,) flexion joints of each finger
+    flex_q: IntArray  # (4, K) their joint-vector indices, -1 past flex_count
+    flex_sign: FloatArray  # (4, K) URDF angle = sign · canonical flexion angle
+    flex_vec: FloatArray  # (4, K, 2) link k's (x, z) in the canonical frame, at zero flexion
+    flex_y0: FloatArray  # (4,) the tip centre's canonical y (off the flexion plane)
+    flex_origin: FloatArray  # (4, 3) first flexion joint; root frame (thumb: rotation frame)
+    flex_frame: FloatArray  # (4, 3, 3) canonical axes as columns, same frame as the origin
     flex_table_d: FloatArray  # (4, TABLE_SIZE) equal-flexion distance, increasing
     flex_table_phi: FloatArray  # (4, TABLE_SIZE) matching flexion angle
-    flex_centre: FloatArray  # (4, 3) point the distance is measured from, flex1 frame
-    thumb_rot: FloatArray  # (3, 3) reference joint origin in the palm
-    thumb_pos: FloatArray  # (3,) the reference point P_T-C in the palm
-    thumb_geom: FloatArray  # (8,) axis sign, p13 (3), l13, l14, l15, unused
+    flex_centre: FloatArray  # (4, 3) point the distance is measured from, canonical frame
+    thumb_q: IntArray  # (2,) joint-vector index of the reference and the rotation joint
+    thumb_rot: FloatArray  # (3, 3) reference joint origin rotation in the root link
+    thumb_pos: FloatArray  # (3,) the reference point P_T-C in the root link
+    thumb_axis: FloatArray  # (3,) reference joint axis in its child frame
+    thumb_turn_rot: FloatArray  # (3, 3) rotation joint origin in the reference child frame
+    thumb_turn_pos: FloatArray  # (3,)
+    thumb_turn_axis: FloatArray  # (3,) rotation joint axis in its child frame
     thumb_scan: FloatArray  # (2,) flexion interval scanned for thumb solutions
-    constants: FloatArray  # (8,) tip radius, tip ranges (4), step (i) radii (see below)
     step_i: FloatArray  # (5,) D_TC-MS min/max, D_TC-TS min/max, D_TS-MS max
-    wrist_base: FloatArray  # (3, 3) R0: the palm's axes in O at Θ_H-4 = Θ_H-5 = 0
+    wrist_base: FloatArray  # (3, 3) R0: the root link's axes in O at Θ_H-4 = Θ_H-5 = 0
 
 
 def _matrix(rpy: tuple[float, float, float]) -> FloatArray:
@@ -65,56 +94,14 @@ def _matrix(rpy: tuple[float, float, float]) -> FloatArray:
     return Rotation.from_euler("xyz", rpy).as_matrix()
 
 
+def _unit(v: Any) -> FloatArray:
+    v = np.asarray(v, dtype=float)
+    return v / np.linalg.norm(v)
+
+
 def _require(cond: bool, what: str) -> None:
     if not cond:
         raise ValueError(f"hand structure not supported: {what}")
-
-
-def _close(a: Any, b: Any) -> bool:
-    return bool(np.allclose(a, b, atol=1e-12))
-
-
-def _offset_z(joint: JointSpec) -> float:
-    _require(
-        _close(joint.xyz[:2], (0.0, 0.0)) and _close(joint.rpy, (0, 0, 0)),
-        f"{joint.name} must sit on its parent's z axis with no rotation",
-    )
-    return joint.xyz[2]
-
-
-def _tip_joint(model: HandModel, tip_link: str) -> JointSpec:
-    return next(j for j in model.joints if j.child == tip_link)
-
-
-def _equal_flexion_points(lengths: FloatArray, phi: FloatArray) -> FloatArray:
-    """Tip position (x, z) in the first flexion frame with all flexion angles equal to phi."""
-    pts = np.zeros((phi.size, 2))
-    for k, length in enumerate(lengths, start=1):
-        pts[:, 0] += length * np.sin(k * phi)
-        pts[:, 1] += length * np.cos(k * phi)
-    return pts
-
-
-def _monotone_table(
-    lengths: FloatArray, centre: FloatArray, lo: float, hi: float
-) -> tuple[FloatArray, FloatArray]:
-    """Tabulate distance(phi) from ``centre`` on the monotone stretch holding the range centre."""
-    phi = np.linspace(lo - RANGE_MARGIN, hi + RANGE_MARGIN, 4 * TABLE_SIZE)
-    pts = _equal_flexion_points(lengths, phi)
-    d = np.sqrt((pts[:, 0] - centre[0]) ** 2 + centre[1] ** 2 + (pts[:, 1] - centre[2]) ** 2)
-    falling = np.diff(d) < 0
-    mid = int(np.searchsorted(phi, 0.5 * (lo + hi)))
-    a = mid
-    while a > 0 and falling[a - 1]:
-        a -= 1
-    b = mid
-    while b < falling.size and falling[b]:
-        b += 1
-    _require(b - a > 8, "equal-flexion distance is not monotone around the range centre")
-    grid = np.linspace(phi[a], phi[b], TABLE_SIZE)
-    pts = _equal_flexion_points(lengths, grid)
-    dist = np.sqrt((pts[:, 0] - centre[0]) ** 2 + centre[1] ** 2 + (pts[:, 1] - centre[2]) ** 2)
-    return dist[::-1].copy(), grid[::-1].copy()
 
 
 def joint_order(model: HandModel) -> list[JointSpec]:
@@ -137,28 +124,176 @@ def link_names(model: HandModel) -> list[str]:
     return [model.root_link] + [j.child for j in joint_order(model)]
 
 
+def _rest_poses(model: HandModel, q: dict[str, float]) -> dict[str, FloatArray]:
+    """Root-frame 4x4 pose of every link at joint angles ``q`` (numpy; set-up only)."""
+    poses = {model.root_link: np.eye(4)}
+    for j in joint_order(model):
+        t = np.eye(4)
+        t[:3, :3] = _matrix(j.rpy)
+        t[:3, 3] = j.xyz
+        if j.type == "revolute":
+            m = np.eye(4)
+            m[:3, :3] = Rotation.from_rotvec(_unit(j.axis) * q.get(j.name, 0.0)).as_matrix()
+            t = t @ m
+        poses[j.child] = poses[j.parent] @ t
+    return poses
+
+
+def _equal_flexion_points(vec: FloatArray, count: int, phi: FloatArray) -> FloatArray:
+    """Tip (x, z) in the canonical frame with every flexion angle equal to phi."""
+    pts = np.zeros((phi.size, 2))
+    for k in range(count):
+        a = (k + 1) * phi
+        c, s = np.cos(a), np.sin(a)
+        lx, lz = vec[k]
+        pts[:, 0] += lx * c + lz * s
+        pts[:, 1] += lz * c - lx * s
+    return pts
+
+
+def _monotone_table(
+    vec: FloatArray, count: int, y0: float, centre: FloatArray, lo: float, hi: float
+) -> tuple[FloatArray, FloatArray] | None:
+    """Tabulate distance(phi) from ``centre`` on the monotone stretch holding the range centre."""
+
+    def distance(phi: FloatArray) -> FloatArray:
+        pts = _equal_flexion_points(vec, count, phi)
+        return np.sqrt(
+            (pts[:, 0] - centre[0]) ** 2 + (y0 - centre[1]) ** 2 + (pts[:, 1] - centre[2]) ** 2
+        )
+
+    phi = np.linspace(lo - RANGE_MARGIN, hi + RANGE_MARGIN, 4 * TABLE_SIZE)
+    d = distance(phi)
+    falling = np.diff(d) < 0
+    mid = int(np.searchsorted(phi, 0.5 * (lo + hi)))
+    a = mid
+    while a > 0 and falling[a - 1]:
+        a -= 1
+    b = mid
+    while b < falling.size and falling[b]:
+        b += 1
+    if b - a <= 8:
+        return None
+    grid = np.linspace(phi[a], phi[b], TABLE_SIZE)
+    return distance(grid)[::-1].copy(), grid[::-1].copy()
+
+
+class _Flexion(NamedTuple):
+    """A finger's flexion joints as a planar chain in a canonical frame."""
+
+    q: list[int]
+    sign: list[float]
+    vec: FloatArray  # (count, 2)
+    y0: float
+    origin: FloatArray  # (3,) in the frame the poses were given in
+    frame: FloatArray  # (3, 3)
+    lo: float  # common canonical range of the flexion angle
+    hi: float
+
+
+def _flexion_chain(
+    finger: FingerSpec,
+    flex_joints: list[JointSpec],
+    poses: dict[str, FloatArray],
+    tip_point: FloatArray,
+    qindex: dict[str, int],
+) -> _Flexion:
+    """The planar chain of ``flex_joints`` from poses at zero flexion (any common frame)."""
+    where = f"finger {finger.name!r}"
+    _require(0 < len(flex_joints) <= MAX_FLEX, f"{where}: 1 to {MAX_FLEX} flexion joints")
+    origins = [poses[j.child][:3, 3] for j in flex_joints]
+    axes = [poses[j.child][:3, :3] @ _unit(j.axis) for j in flex_joints]
+    y = axes[0]
+    signs = []
+    for j, a in zip(flex_joints, axes, strict=True):
+        cos = float(a @ y)
+        _require(
+            float(np.linalg.norm(np.cross(a, y))) < PARALLEL_TOL,
+            f"{where}: flexion axis of {j.name!r} is not parallel to {flex_joints[0].name!r}'s "
+            "at rest",
+        )
+        signs.append(1.0 if cos > 0 else -1.0)
+    toward = tip_point - origins[0]
+    toward = toward - (toward @ y) * y
+    _require(bool(np.linalg.norm(toward) > 1e-6), f"{where}: fingertip lies on its flexion axis")
+    z = _unit(toward)
+    x = np.cross(y, z)
+    frame = np.column_stack([x, y, z])
+    points = [*origins[1:], tip_point]
+    vec = np.zeros((len(flex_joints), 2))
+    for k, (start, end) in enumerate(zip(origins, points, strict=True)):
+        d = frame.T @ (end - start)
+        vec[k] = (d[0], d[2])
+    y0 = float(frame.T[1] @ (tip_point - origins[0]))
+    bounds = [sorted((s * j.lower, s * j.upper)) for s, j in zip(signs, flex_joints, strict=True)]
+    lo = max(b[0] for b in bounds)
+    hi = min(b[1] for b in bounds)
+    _require(lo < hi, f"{where}: the flexion joints' ranges share no common angle")
+    return _Flexion(
+        q=[qindex[j.name] for j in flex_joints],
+        sign=signs,
+        vec=vec,
+        y0=y0,
+        origin=origins[0],
+        frame=frame,
+        lo=lo,
+        hi=hi,
+    )
+
+
+def _tip_frame(
+    finger: FingerSpec,
+    last_flex: JointSpec,
+    poses: dict[str, FloatArray],
+    centre_root: FloatArray,
+) -> FloatArray:
+    """Pad normal, side and tip axis of a fingertip (columns), in its tip link's frame."""
+    assert finger.tip is not None
+    tip_rot = poses[finger.tip.link][:3, :3]
+    joint_pose = poses[last_flex.child]
+    axis = joint_pose[:3, :3] @ _unit(last_flex.axis)
+    along = centre_root - joint_pose[:3, 3]
+    along = _unit(along - (along @ axis) * axis)
+    if finger.tip.pad is None:
+        pad = np.cross(axis, along)  # where a positive turn of the last joint moves the tip
+    else:
+        pad = tip_rot @ _unit(finger.tip.pad)
+        pad = pad - (pad @ along) * along
+        _require(bool(np.linalg.norm(pad) > 1e-6), f"finger {finger.name!r}: pad along the tip")
+        pad = _unit(pad)
+    side = np.cross(along, pad)
+    return tip_rot.T @ np.column_stack([pad, side, along])
+
+
 def hand_arrays(model: HandModel) -> HandArrays:
-    """Build (and check) the kernels' view of ``model``."""
+    """Build (and check) the kernels' view of ``model``; ``ValueError`` names what fails."""
     names = model.actuated_joint_names
-    _require(len(names) == 16, f"16 actuated joints expected, found {len(names)}")
     qindex = {n: i for i, n in enumerate(names)}
     order = joint_order(model)
     links = link_names(model)
-    L = len(links)
-    link_parent = np.full(L, -1, dtype=np.int64)
-    link_rot = np.tile(np.eye(3), (L, 1, 1))
-    link_pos = np.zeros((L, 3))
-    link_axis = np.zeros((L, 3))
-    link_q = np.full(L, -1, dtype=np.int64)
+    n_links = len(links)
+    link_parent = np.full(n_links, -1, dtype=np.int64)
+    link_rot = np.tile(np.eye(3), (n_links, 1, 1))
+    link_pos = np.zeros((n_links, 3))
+    link_axis = np.zeros((n_links, 3))
+    link_q = np.full(n_links, -1, dtype=np.int64)
     for k, j in enumerate(order, start=1):
         link_parent[k] = links.index(j.parent)
         link_rot[k] = _matrix(j.rpy)
         link_pos[k] = j.xyz
         if j.type == "revolute":
-            axis = np.asarray(j.axis, dtype=float)
-            link_axis[k] = axis / np.linalg.norm(axis)
+            link_axis[k] = _unit(j.axis)
             link_q[k] = qindex[j.name]
     limits = np.array([[model.joint(n).lower, model.joint(n).upper] for n in names])
+    rest_by_name = model.rest_positions()
+    rest = np.array([rest_by_name[n] for n in names])
+    scored = np.zeros(len(names))
+    solved = np.zeros(len(names))
+    for finger in model.grasping_fingers:
+        for name, function in zip(finger.joints, finger.functions, strict=True):
+            scored[qindex[name]] = 1.0
+            if finger.role == "thumb" or function == "flexion":
+                solved[qindex[name]] = 1.0
 
     boxes = model.boxes
     box_link = np.array([links.index(b.link) for b in boxes], dtype=np.int64)
@@ -166,94 +301,153 @@ def hand_arrays(model: HandModel) -> HandArrays:
     box_pos = np.array([b.xyz for b in boxes]).reshape(len(boxes), 3)
     box_half = 0.5 * np.array([b.size for b in boxes]).reshape(len(boxes), 3)
 
-    finger_q = np.zeros((4, 4), dtype=np.int64)
-    base_rot = np.tile(np.eye(3), (4, 1, 1))
-    base_pos = np.zeros((4, 3))
-    lengths = np.zeros((4, 4))
+    # Canonical frames are taken with every flexion at 0 and every other joint at rest.
+    zero_flex = dict(rest_by_name)
+    for finger in model.fingers:
+        for name, function in zip(finger.joints, finger.functions, strict=True):
+            if function == "flexion":
+                zero_flex[name] = 0.0
+    poses = _rest_poses(model, zero_flex)
+
+    flex_count = np.zeros(4, dtype=np.int64)
+    flex_q = np.full((4, MAX_FLEX), -1, dtype=np.int64)
+    flex_sign = np.zeros((4, MAX_FLEX))
+    flex_vec = np.zeros((4, MAX_FLEX, 2))
+    flex_y0 = np.zeros(4)
+    flex_origin = np.zeros((4, 3))
+    flex_frame = np.tile(np.eye(3), (4, 1, 1))
     table_d = np.zeros((4, TABLE_SIZE))
     table_phi = np.zeros((4, TABLE_SIZE))
     centres = np.zeros((4, 3))
+    tip_link = np.zeros(4, dtype=np.int64)
+    tip_centre = np.zeros((4, 3))
+    tip_radius = np.zeros(4)
+    tip_frame = np.zeros((4, 3, 3))
+
     ref = model.joint(model.reference_joint)
-    _require(ref.parent == model.root_link, "the reference joint must hang from the root link")
-    tc_palm = np.asarray(ref.xyz, dtype=float)
+    ref_pose = poses[ref.child]
+    tc_root = ref_pose[:3, 3].copy()
+    thumb = model.finger("thumb")
+    _require(
+        thumb.joints[0] == model.reference_joint,
+        f"the reference joint {model.reference_joint!r} must be the thumb's first joint",
+    )
+    _require(
+        len(thumb.functions) >= 3
+        and thumb.functions[1] != "flexion"
+        and all(fn == "flexion" for fn in thumb.functions[2:]),
+        "thumb: after the reference joint, one rotation or abduction joint, then flexion joints",
+    )
+    turn = model.joint(thumb.joints[1])
+    turn_pose = poses[turn.child]
+    # the thumb's flexion chain, in the rotation joint's child frame
+    to_turn = np.linalg.inv(turn_pose)
+    thumb_poses = {name: to_turn @ pose for name, pose in poses.items()}
+
     for f, role in enumerate(FINGER_ROLES):
         spec = model.finger(role)
-        finger_q[f] = [qindex[n] for n in spec.joints]
+        tip = model.tip(role)
+        flex_joints = [
+            model.joint(n) for n, fn in zip(spec.joints, spec.functions, strict=True)
+            if fn == "flexion"
+        ]  # fmt: skip
+        if role != "thumb":
+            _require(bool(flex_joints), f"finger {spec.name!r}: no flexion joint")
+        centre_root = poses[tip.link][:3, :3] @ np.asarray(tip.centre) + poses[tip.link][:3, 3]
+        frame_poses = thumb_poses if role == "thumb" else poses
+        centre_here = centre_root if role != "thumb" else (to_turn @ [*centre_root, 1.0])[:3]
+        chain = _flexion_chain(spec, flex_joints, frame_poses, centre_here, qindex)
+        count = len(chain.q)
+        flex_count[f] = count
+        flex_q[f, :count] = chain.q
+        flex_sign[f, :count] = chain.sign
+        flex_vec[f, :count] = chain.vec
+        flex_y0[f] = chain.y0
+        flex_origin[f] = chain.origin
+        flex_frame[f] = chain.frame
+        tip_link[f] = links.index(tip.link)
+        tip_centre[f] = tip.centre
+        tip_radius[f] = tip.radius
+        tip_frame[f] = _tip_frame(spec, flex_joints[-1], poses, centre_root)
         if role == "thumb":
             continue
-        j7, j8, j9, j10 = (model.joint(n) for n in spec.joints)
-        _require(j7.parent == model.root_link, f"{role}: spread joint must hang from the palm")
-        _require(_close(j7.axis, (0, 0, 1)), f"{role}: spread axis must be local z")
-        for j in (j8, j9, j10):
-            _require(_close(j.axis, (0, 1, 0)), f"{role}: {j.name} must flex about local y")
-        base_rot[f] = _matrix(j7.rpy)
-        base_pos[f] = j7.xyz
-        lengths[f] = [
-            _offset_z(j8),
-            _offset_z(j9),
-            _offset_z(j10),
-            _offset_z(_tip_joint(model, spec.tip_link)),
-        ]
-        lo = max(j.lower for j in (j8, j9, j10))
-        hi = min(j.upper for j in (j8, j9, j10))
-        p8 = base_pos[f] + base_rot[f] @ np.array([0.0, 0.0, lengths[f, 0]])
-        # The middle finger's distance is measured from P_T-C (step ii), the others' from
-        # their own first flexion joint (step vii).
-        centre = base_rot[f].T @ (tc_palm - p8) if role == "middle" else np.zeros(3)
+        # The middle finger's distance is measured from P_T-C (step ii), the others' within
+        # their flexion plane from their first flexion joint (step vii).
+        if role == "middle":
+            centre = chain.frame.T @ (tc_root - chain.origin)
+        else:
+            centre = np.array([0.0, chain.y0, 0.0])
         centres[f] = centre
-        table_d[f], table_phi[f] = _monotone_table(lengths[f, 1:], centre, lo, hi)
+        table = _monotone_table(chain.vec, count, chain.y0, centre, chain.lo, chain.hi)
+        _require(
+            table is not None,
+            f"finger {spec.name!r}: equal-flexion distance is not monotone around the range centre",
+        )
+        assert table is not None
+        table_d[f], table_phi[f] = table
 
-    t7, t8, t9, t10 = (model.joint(n) for n in model.finger("thumb").joints)
-    _require(t7.name == model.reference_joint, "the thumb's base joint must be the reference")
-    _require(_close(np.abs(t7.axis), (1, 0, 0)), "thumb base axis must be local ±x")
-    _require(_close(t8.axis, (0, 0, 1)) and _close(t8.rpy, (0, 0, 0)), "thumb roll about z")
-    for j in (t9, t10):
-        _require(_close(j.axis, (0, 1, 0)), f"thumb: {j.name} must flex about local y")
-    thumb_geom = np.array(
-        [
-            float(np.sign(t7.axis[0])),
-            *t8.xyz,
-            _offset_z(t9),
-            _offset_z(t10),
-            _offset_z(_tip_joint(model, model.finger("thumb").tip_link)),
-            0.0,
-        ]
-    )
-    thumb_scan = np.array(
-        [min(t9.lower, t10.lower) - RANGE_MARGIN, max(t9.upper, t10.upper) + RANGE_MARGIN]
-    )
-    (lo11, hi11), (lo12, hi12) = model.tip_ranges
-    constants = np.array([model.tip_radius, lo11, hi11, lo12, hi12, 0.0, 0.0, 0.0])
+    thumb_flex = [model.joint(n) for n in thumb.joints[2:]]
+    thumb_bounds = [
+        sorted((s * j.lower, s * j.upper))
+        for s, j in zip(flex_sign[0, : len(thumb_flex)], thumb_flex, strict=True)
+    ]
+    thumb_lo = min(b[0] for b in thumb_bounds)
+    thumb_hi = max(b[1] for b in thumb_bounds)
+    turn_in_ref = np.linalg.inv(ref_pose) @ turn_pose  # at the rotation joint's zero angle
+    wrist_base = _wrist_base(model)
     arrays = HandArrays(
         link_parent=link_parent,
         link_rot=link_rot,
         link_pos=link_pos,
         link_axis=link_axis,
         link_q=link_q,
-        tip_link=np.array([links.index(model.finger(r).tip_link) for r in FINGER_ROLES]),
         box_link=box_link,
         box_rot=box_rot,
         box_pos=box_pos,
         box_half=box_half,
         limits=limits,
-        finger_q=finger_q,
-        finger_base_rot=base_rot,
-        finger_base_pos=base_pos,
-        finger_len=lengths,
+        scored=scored,
+        solved=solved,
+        rest=rest,
+        tip_link=tip_link,
+        tip_centre=tip_centre,
+        tip_radius=tip_radius,
+        tip_frame=tip_frame,
+        tip_ranges=np.array(model.tip_ranges, dtype=float),
+        flex_count=flex_count,
+        flex_q=flex_q,
+        flex_sign=flex_sign,
+        flex_vec=flex_vec,
+        flex_y0=flex_y0,
+        flex_origin=flex_origin,
+        flex_frame=flex_frame,
         flex_table_d=table_d,
         flex_table_phi=table_phi,
         flex_centre=centres,
-        thumb_rot=_matrix(t7.rpy),
-        thumb_pos=tc_palm,
-        thumb_geom=thumb_geom,
-        thumb_scan=thumb_scan,
-        constants=constants,
+        thumb_q=np.array([qindex[thumb.joints[0]], qindex[thumb.joints[1]]], dtype=np.int64),
+        thumb_rot=ref_pose[:3, :3]
+        @ Rotation.from_rotvec(
+            _unit(ref.axis) * -zero_flex[ref.name]
+        ).as_matrix(),  # the origin frame: undo the reference joint's own rest turn
+        thumb_pos=tc_root,
+        thumb_axis=_unit(ref.axis),
+        thumb_turn_rot=turn_in_ref[:3, :3]
+        @ Rotation.from_rotvec(_unit(turn.axis) * -zero_flex[turn.name]).as_matrix(),
+        thumb_turn_pos=turn_in_ref[:3, 3],
+        thumb_turn_axis=_unit(turn.axis),
+        thumb_scan=np.array([thumb_lo - RANGE_MARGIN, thumb_hi + RANGE_MARGIN]),
         step_i=np.zeros(5),
-        # R0 = Ry(π/2): at Θ_H-4 = Θ_H-5 = 0 the palm faces the object (-z) with the fingers
-        # along +x, towards the fingers' face.
-        wrist_base=Rotation.from_euler("y", np.pi / 2).as_matrix(),
+        wrist_base=wrist_base,
     )
     return arrays._replace(step_i=_step_i_distances(arrays))
+
+
+def _wrist_base(model: HandModel) -> FloatArray:
+    """R0: the palm faces the object (normal to O's -z), the fingers point along O's +x."""
+    d = _unit(model.finger_direction)
+    n = np.asarray(model.palm_normal, dtype=float)
+    n = _unit(n - (n @ d) * d)
+    return np.vstack([d, np.cross(-n, d), -n])
 
 
 def _step_i_distances(arrays: HandArrays) -> FloatArray:
@@ -263,18 +457,29 @@ def _step_i_distances(arrays: HandArrays) -> FloatArray:
     lim = arrays.limits
     rng = np.random.default_rng(0)  # a fixed sample: the constants must not vary per process
     n = 4096
-    q = np.tile(lim.mean(axis=1), (n, 1))
-    t = arrays.finger_q[0]
-    m = arrays.finger_q[2]
-    u = rng.random((n, 4))
-    for k in range(4):
-        q[:, t[k]] = lim[t[k], 0] + u[:, k] * (lim[t[k], 1] - lim[t[k], 0])
-    phi = np.linspace(max(lim[m[1:], 0]), min(lim[m[1:], 1]), n)
-    q[:, m[0]] = 0.0
-    q[:, m[1]] = q[:, m[2]] = q[:, m[3]] = phi
+    q = np.tile(arrays.rest, (n, 1))
+    thumb = [int(i) for i in arrays.thumb_q] + [
+        int(i) for i in arrays.flex_q[0, : arrays.flex_count[0]]
+    ]
+    u = rng.random((n, len(thumb)))
+    for k, j in enumerate(thumb):
+        q[:, j] = lim[j, 0] + u[:, k] * (lim[j, 1] - lim[j, 0])
+    m = arrays.flex_q[2, : arrays.flex_count[2]]
+    signs = arrays.flex_sign[2, : arrays.flex_count[2]]
+    bounds = np.sort(signs[:, None] * lim[m], axis=1)
+    phi = np.linspace(bounds[:, 0].max(), bounds[:, 1].min(), n)
+    for j, s in zip(m, signs, strict=True):
+        q[:, j] = s * phi
     poses = link_poses_batch(q, arrays)
-    thumb_tip = poses[:, arrays.tip_link[0], :3, 3]
-    middle_tip = poses[:, arrays.tip_link[2], :3, 3]
+
+    def centre(f: int) -> FloatArray:
+        k = arrays.tip_link[f]
+        return (
+            np.einsum("nij,j->ni", poses[:, k, :3, :3], arrays.tip_centre[f]) + poses[:, k, :3, 3]
+        )
+
+    thumb_tip = centre(0)
+    middle_tip = centre(2)
     d_ms = np.linalg.norm(middle_tip - arrays.thumb_pos, axis=1)
     d_ts = np.linalg.norm(thumb_tip - arrays.thumb_pos, axis=1)
     d_tm = np.linalg.norm(thumb_tip[:, None, :] - middle_tip[None, ::64, :], axis=2)
@@ -290,11 +495,20 @@ def with_limit_margin(arrays: HandArrays, margin: float) -> HandArrays:
     if margin == 0.0:
         return arrays
     limits = arrays.limits + np.array([margin, -margin])
-    constants = arrays.constants.copy()
-    constants[1:5] += np.array([margin, -margin, margin, -margin])
-    if (limits[:, 0] >= limits[:, 1]).any() or constants[1] >= constants[2]:
+    tip_ranges = arrays.tip_ranges + np.array([margin, -margin])
+    if (limits[:, 0] >= limits[:, 1]).any() or (tip_ranges[:, 0] >= tip_ranges[:, 1]).any():
         raise ValueError(f"limit margin {margin} rad leaves an empty range")
-    return arrays._replace(limits=limits, constants=constants)
+    return arrays._replace(limits=limits, tip_ranges=tip_ranges)
+
+
+@lru_cache(maxsize=32)
+def _arrays_for_json(text: str) -> HandArrays:
+    return hand_arrays(HandModel.from_json(text))
+
+
+def arrays_for_model(model: HandModel) -> HandArrays:
+    """Cached kernels' view of a hand model (keyed by its JSON document)."""
+    return _arrays_for_json(model.to_json())
 
 
 @lru_cache(maxsize=8)

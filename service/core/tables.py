@@ -10,12 +10,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from service.core.ik import REF, ROW
+from service.core.hand_model import HandModel
+from service.core.ik import REF, row_size
 from service.core.lookup import (
     TableArrays,
     locate,
@@ -27,7 +28,7 @@ from service.core.lookup import (
 from service.core.quality import QualityParams
 from service.core.search import SearchParams, optimal_configurations
 from service.core.solver import Configurations, check_sizes
-from service.core.structure import FloatArray, arrays_for
+from service.core.structure import FloatArray, HandArrays, arrays_for_model
 
 
 @dataclass(frozen=True)
@@ -53,11 +54,20 @@ class GraspTable:
     methods vectorised over (n,)."""
 
     version: int
-    hand: str
+    model: HandModel  # the hand the set was built and fitted with
     grid: dict[str, list[float]]  # {"height": [min, max, step], "width": [min, max, step]}
     regions: list[RegionFit]
     domain: dict[str, Any]  # {"heights", "widths", "runs": [[[first, count], ...] per width]}
     quality: dict[str, float]
+    hand_arrays: HandArrays = field(init=False, repr=False, compare=False)
+
+    @property
+    def hand(self) -> str:
+        return self.model.name
+
+    @property
+    def row_size(self) -> int:
+        return row_size(self.hand_arrays.limits.shape[0])
 
     def __post_init__(self) -> None:
         fitted = [r for r in self.regions if r.coef_x]
@@ -89,6 +99,7 @@ class GraspTable:
             raster=raster,
         )
         object.__setattr__(self, "arrays", arrays)
+        object.__setattr__(self, "hand_arrays", arrays_for_model(self.model))
         object.__setattr__(self, "decay", QualityParams.from_dict(self.quality).as_array())
 
     @classmethod
@@ -109,12 +120,24 @@ class GraspTable:
         params = table_set.params
         return cls(
             version=int(table_set.version),
-            hand=str(table_set.hand),
+            model=HandModel.from_json(table_set.hand_model),
             grid=params["grid"],
             regions=regions,
             domain=table_set.domain,
             quality=params["quality"],
         )
+
+    def height_span(self, width: float) -> tuple[float, float] | None:
+        """The feasible grid heights at the grid width nearest ``width`` (for messages)."""
+        widths = np.asarray(self.domain["widths"], dtype=float)
+        heights = np.asarray(self.domain["heights"], dtype=float)
+        if widths.size == 0:
+            return None
+        runs = self.domain["runs"][int(np.argmin(np.abs(widths - width)))]
+        if not runs:
+            return None
+        last = int(runs[-1][0]) + int(runs[-1][1]) - 1
+        return float(heights[int(runs[0][0])]), float(heights[last])
 
     def locate(self, height: float, width: float) -> Location:
         """Where one size falls (one compiled call: microseconds)."""
@@ -130,13 +153,13 @@ class GraspTable:
     def solve_one(self, height: float, width: float) -> tuple[int, FloatArray]:
         """Where one size falls and, inside a region, its configuration, in one compiled
         call: (the region index, or OUTSIDE_GRID, OUTSIDE_DOMAIN, NO_FITTED_REGION; the
-        solver row (ROW,), unset unless a region holds the size). Not refined."""
-        row = np.empty(ROW)
+        solver row (Q0 + joints,), unset unless a region holds the size). Not refined."""
+        row = np.empty(self.row_size)
         code = table_solve_one(
             self.arrays,  # type: ignore[attr-defined]
             float(height),
             float(width),
-            arrays_for(self.hand),
+            self.hand_arrays,
             self.decay,  # type: ignore[attr-defined]
             row,
         )
@@ -244,7 +267,7 @@ def table_configuration(
     table: GraspTable, height: float, width: float
 ) -> tuple[FloatArray, int, bool]:
     """:func:`table_configurations` for one size, without the batch's array handling:
-    (the solver row (ROW,), the region or -1, whether it was refined)."""
+    (the solver row (Q0 + joints,), the region or -1, whether it was refined)."""
     h = np.array([float(height)])
     w = np.array([float(width)])
     out, regions, valid = _solve(table, h, w)
@@ -285,14 +308,15 @@ def _search_from(
 ) -> Configurations:
     """The greedy search of step (viii) for each size from its own start P_T-C."""
     quality = QualityParams.from_dict(table.quality)
-    return optimal_configurations(table.hand, h, w, quality, search, starts=starts).configurations
+    found = optimal_configurations(table.hand_arrays, h, w, quality, search, starts=starts)
+    return found.configurations
 
 
 def _solve(
     table: GraspTable, h: FloatArray, w: FloatArray, threads: int = 1
 ) -> tuple[FloatArray, Any, Any]:
     n = h.shape[0]
-    out = np.empty((n, ROW))
+    out = np.empty((n, table.row_size))
     regions = np.empty(n, dtype=np.int64)
     valid = np.empty(n, dtype=np.bool_)
 
@@ -315,7 +339,7 @@ def _solve_into(
         table.arrays,  # type: ignore[attr-defined]
         h,
         w,
-        arrays_for(table.hand),
+        table.hand_arrays,
         table.decay,  # type: ignore[attr-defined]
         out,
         regions,
@@ -337,7 +361,11 @@ def _refine(table: GraspTable, h: FloatArray, w: FloatArray, out: FloatArray, id
 
 
 def optimal_with_table(
-    table: GraspTable | None, hand: str, heights: object, widths: object, quality: QualityParams
+    table: GraspTable | None,
+    hand: HandModel | HandArrays,
+    heights: object,
+    widths: object,
+    quality: QualityParams,
 ) -> Configurations:
     """``method="optimal"``: the full search for each object, as the build runs it.
 

@@ -15,9 +15,11 @@ from collections.abc import Callable
 
 from numba.core import event
 
+from service.core.grasp import Deferred, finish_search, optimal_grasp, table_grasp, table_grasps
+from service.core.hand_model import HandModel, load_hand
 from service.core.quality import QualityParams
 from service.core.search import initial_references, optimal_configurations
-from service.core.structure import arrays_for
+from service.core.structure import arrays_for_model
 from service.core.tables import (
     GraspTable,
     RegionFit,
@@ -32,7 +34,7 @@ PROBE_WIDTH = 0.05
 PROBE_STEP = 0.01
 
 
-def probe_table(hand: str) -> GraspTable:
+def probe_table(hand: HandModel) -> GraspTable:
     """A one-region table around the probe size whose surfaces are step (i)'s P_T-C."""
     ref = initial_references(hand, [PROBE_WIDTH])[0]
     heights = [PROBE_HEIGHT - PROBE_STEP / 2, PROBE_HEIGHT + PROBE_STEP / 2]
@@ -55,7 +57,7 @@ def probe_table(hand: str) -> GraspTable:
     )
     return GraspTable(
         version=0,
-        hand=hand,
+        model=hand,
         grid={"height": [*heights, PROBE_STEP], "width": [*widths, PROBE_STEP]},
         regions=[region],
         domain={
@@ -73,22 +75,26 @@ _warm_lock = threading.Lock()
 
 
 def is_warm(hand: str) -> bool:
-    """Whether :func:`warm_kernels` has run for ``hand`` in this process."""
+    """Whether :func:`warm_kernels` has run for the hand named ``hand`` in this process."""
     return hand in _warm
 
 
-def warm_kernels(hand: str) -> float:
+def warm_kernels(hand: HandModel | str) -> float:
     """Run every compiled step of a table query, a batch, a refinement and an optimal search
-    once for ``hand``; the seconds it took (compiling, loading from the cache, or neither)."""
+    once for ``hand`` (a model, or a shipped hand's name); the seconds it took (compiling,
+    loading from the cache, or neither)."""
+    model = load_hand(hand) if isinstance(hand, str) else hand
     with _warm_lock:
-        seconds = _run_online_path(hand)
-        _warm.add(hand)
+        seconds = _run_online_path(model)
+        _warm.add(model.name)
     return seconds
 
 
-def _run_online_path(hand: str) -> float:
+def _run_online_path(hand: HandModel) -> float:
+    # the core's entries (service.core.grasp) are what a server calls: every kernel and every
+    # type signature they reach, the validity test's on one row and on a batch included
     start = time.perf_counter()
-    arrays_for(hand)  # the hand's constants come from the forward-kinematics kernel
+    arrays_for_model(hand)  # the hand's constants come from the forward-kinematics kernel
     table = probe_table(hand)
     h, w = PROBE_HEIGHT, PROBE_WIDTH
     table.locate(h, w)
@@ -99,6 +105,11 @@ def _run_online_path(hand: str) -> float:
     ref = table.reference_points([h], [w])
     optimal_configurations(hand, [h], [w], starts=ref)  # the refinement's climb
     optimal_with_table(table, hand, [h], [w], QualityParams())
+    table_grasp(table, h, w)
+    table_grasps(table, [h, h], [w, w])
+    row = table.solve_one(h, w)[1].tolist()
+    finish_search(Deferred(table, h, w, 0, row, None))
+    optimal_grasp(hand, table, h, w, QualityParams())
     return time.perf_counter() - start
 
 

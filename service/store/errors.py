@@ -7,6 +7,8 @@ an error body and the identifiers it is about.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 
 class StoreError(Exception):
     """Base of every table-store domain error."""
@@ -17,8 +19,21 @@ class NotFoundError(StoreError):
 
 
 class HandNotFound(NotFoundError):
+    def __init__(self, hand: str, available: Sequence[str] | None = None) -> None:
+        known = "" if available is None else f"; stored hands: {', '.join(available) or 'none'}"
+        super().__init__(f"unknown hand {hand!r}{known}")
+        self.hand = hand
+        self.available = None if available is None else list(available)
+
+
+class HandNameTaken(StoreError):
+    """An imported hand may not replace a shipped one (the server rewrites those at start)."""
+
     def __init__(self, hand: str) -> None:
-        super().__init__(f"unknown hand {hand!r}")
+        super().__init__(
+            f"hand name {hand!r} belongs to a hand shipped with the service; "
+            "import it under another name (--name NAME)"
+        )
         self.hand = hand
 
 

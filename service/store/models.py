@@ -37,6 +37,7 @@ from sqlalchemy import (
     String,
     Text,
     TypeDecorator,
+    false,
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
@@ -118,7 +119,10 @@ class Base(DeclarativeBase):
 
 
 class Hand(Base):
-    """A hand model, by name; ``model_json`` is the service core's hand-model JSON document."""
+    """A hand, by name: ``model_json`` is the service core's hand-model JSON document, made
+    from ``urdf`` and ``mapping`` (the two files as imported, unchanged; NULL in rows written
+    before hands kept them). ``shipped`` hands come with the service and are rewritten from
+    its files at every start; the others were imported (``python -m offline hand import``)."""
 
     __tablename__ = "hands"
 
@@ -126,6 +130,9 @@ class Hand(Base):
     model_json: Mapped[str] = mapped_column(Text)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     updated_at: Mapped[datetime] = mapped_column(default=utcnow)
+    urdf: Mapped[str | None] = mapped_column(Text)
+    mapping: Mapped[str | None] = mapped_column(Text)
+    shipped: Mapped[bool] = mapped_column(default=False, server_default=false())
 
 
 class TableSet(Base):

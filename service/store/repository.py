@@ -7,8 +7,9 @@ statement. A ready set is never changed again, and the active one cannot be dele
 rollback is another flip. Nothing here commits: the caller owns the transaction
 (``with factory.begin() as session:``), so whatever raises midway leaves nothing written.
 
-This module is the one to import: the sample and region rows (``service.store.samples``) and
-the build jobs (``service.store.jobs``) are re-exported here.
+This module is the one to import: the sample and region rows (``service.store.samples``), the
+build jobs (``service.store.jobs``) and the hands with their files (``service.store.hands``) are
+re-exported here.
 """
 
 from __future__ import annotations
@@ -32,6 +33,15 @@ from service.store.errors import (
     TableSetIncomplete,
     TableSetNotFound,
     TableSetNotReady,
+)
+from service.store.hands import (
+    exported_files,
+    hand_model,
+    hand_stamps,
+    load_stored_hand,
+    store_hand,
+    stored_hand_names,
+    sync_shipped_hands,
 )
 from service.store.jobs import (
     create_job,
@@ -68,11 +78,14 @@ __all__ = [
     "create_table_set",
     "delete_table_set",
     "end_job",
+    "exported_files",
     "fail_table_set",
     "finish_table_set",
     "get_hand",
     "get_job",
     "get_table_set",
+    "hand_model",
+    "hand_stamps",
     "heartbeat",
     "insert_regions",
     "insert_samples",
@@ -81,11 +94,15 @@ __all__ = [
     "load_regions",
     "load_sample_columns",
     "load_samples",
+    "load_stored_hand",
     "mark_stale_jobs_failed",
     "model_sha256",
     "recent_jobs",
     "running_job",
     "start_job",
+    "store_hand",
+    "stored_hand_names",
+    "sync_shipped_hands",
     "update_job",
     "upsert_hand",
 ]
@@ -98,7 +115,8 @@ def upsert_hand(session: Session, name: str, model_json: str) -> bool:
     """Store the hand model ``model_json`` (a JSON document) under ``name``, replacing a
     different one; False when the row already holds exactly this model (nothing is written).
 
-    The row is the newest model registered for the name; a table set keeps its own copy.
+    The row is the newest model registered for the name; a table set keeps its own copy. Low
+    level (the document only, not checked as a model): hands are stored with ``store_hand``.
     """
     json.loads(model_json)  # refuse what is not JSON (ValueError) before it is stored
     current = session.get(Hand, name, populate_existing=True)
@@ -116,9 +134,10 @@ def upsert_hand(session: Session, name: str, model_json: str) -> bool:
 
 
 def get_hand(session: Session, name: str) -> Hand:
+    """The stored hand ``name``; ``HandNotFound`` (listing the stored hands) if none is."""
     hand = session.get(Hand, name, populate_existing=True)
     if hand is None:
-        raise HandNotFound(name)
+        raise HandNotFound(name, stored_hand_names(session))
     return hand
 
 

@@ -15,7 +15,7 @@ from scipy.spatial.transform import Rotation
 
 from service.api.served import Lookup, ServedTable
 from service.core.answer import Pose, grasp_answers
-from service.core.hand_model import load_hand
+from service.core.hand_model import FINGER_ROLES, load_hand
 from service.core.kernels import link_poses_batch
 from service.core.solver import solve_configurations
 from service.core.structure import arrays_for
@@ -25,7 +25,7 @@ from tests.api.conftest import make_settings, serve
 
 HAND = "allegro_right"
 ARRAYS = arrays_for(HAND)
-TIP_RADIUS = load_hand(HAND).tip_radius
+TIP_RADII = np.array([load_hand(HAND).tip(role).radius for role in FINGER_ROLES])
 FK_TOL = 1e-6  # m: the solver's contacts are exact up to its Newton tolerance (~1e-9)
 (H0, H1), (W0, W1) = minibuild.HEIGHT, minibuild.WIDTH
 
@@ -78,8 +78,8 @@ def fingertips_in_object(answer: dict[str, Any], pose: dict[str, Any] | None) ->
 def check_fingertips(answer: dict[str, Any], pose: dict[str, Any] | None) -> None:
     w = answer["width"]
     tips = fingertips_in_object(answer, pose)
-    x = w / 2 + TIP_RADIUS
-    np.testing.assert_allclose(tips[:, 0], [-x, x, x, x], atol=FK_TOL)
+    x = np.array([-1.0, 1.0, 1.0, 1.0]) * (w / 2 + TIP_RADII)  # thumb, index, middle, ring
+    np.testing.assert_allclose(tips[:, 0], x, atol=FK_TOL)
     np.testing.assert_allclose(tips[:, 2], 0.0, atol=FK_TOL)
     # The answer's own fingertip centres are the FK's (in the answer's frame).
     returned = np.array(

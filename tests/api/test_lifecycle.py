@@ -167,7 +167,7 @@ def _rewrite_model(url: str, version: int) -> None:
     with db.make_session_factory(engine).begin() as session:
         table_set = repository.get_table_set(session, version)
         model = json.loads(table_set.hand_model or "{}")
-        model["tip_radius"] = model["tip_radius"] + 0.001
+        model["fingers"][0]["tip"]["radius"] += 0.001
         table_set.hand_model = json.dumps(model)
         table_set.hand_sha256 = hashlib.sha256(table_set.hand_model.encode()).hexdigest()
     engine.dispose()

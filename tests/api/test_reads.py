@@ -9,33 +9,49 @@ import xml.etree.ElementTree as ET
 import pytest
 from fastapi.testclient import TestClient
 
-from service.core.hand_model import load_hand
-from service.core.urdf import hand_from_urdf
+from service.core.hand_model import FINGER_ROLES, available_hands, load_hand
+from service.core.mapping import hand_from_files
 from service.logs import JsonFormatter
 from service.settings import Settings
+from service.store.hands import shipped_hand_files
 from tests.api.minibuild import HAND
 
 
 def test_hands(shared_client: TestClient) -> None:
-    hands = shared_client.get("/hands").json()
-    assert [h["name"] for h in hands] == [HAND]
-    assert hands[0]["active_table_version"] == 1 and len(hands[0]["joints"]) == 16
-    detail = shared_client.get(f"/hands/{HAND}").json()
     model = load_hand(HAND)
+    hands = {h["name"]: h for h in shared_client.get("/hands").json()}
+    assert sorted(hands) == available_hands()  # every shipped hand is in every store
+    summary = hands[HAND]
+    assert summary["active_table_version"] == 1 and summary["shipped"] is True
+    assert summary["joints"] == model.actuated_joint_names
+    assert summary["root_link"] == model.root_link
+    assert summary["fingertips"] == {
+        role: {"link": model.tip(role).link, "radius": model.tip(role).radius}
+        for role in FINGER_ROLES
+    }
+    assert all(h["active_table_version"] is None for name, h in hands.items() if name != HAND)
+    detail = shared_client.get(f"/hands/{HAND}").json()
     assert detail["actuated_joints"] == model.actuated_joint_names
-    assert detail["tip_radius"] == model.tip_radius
+    assert detail["fingertips"] == summary["fingertips"] and "tip_radius" not in detail
     assert len(detail["joints"]) == len(model.joints)
+    assert [f["role"] for f in detail["fingers"]] == [f.role for f in model.fingers]
+    assert detail["reference_joint"] == model.reference_joint
+    assert detail["shipped"] is True and detail["active_table_version"] == 1
 
 
-def test_urdf_round_trips(shared_client: TestClient) -> None:
-    r = shared_client.get(f"/hands/{HAND}/urdf")
+@pytest.mark.parametrize("name", available_hands())
+def test_urdf_and_mapping_are_the_shipped_files(shared_client: TestClient, name: str) -> None:
+    files = shipped_hand_files(name)
+    r = shared_client.get(f"/hands/{name}/urdf")
     assert r.status_code == 200
     assert r.headers["content-type"].startswith("application/xml")
-    assert ET.fromstring(r.text).get("name")
-    again = hand_from_urdf(r.text, name=HAND)
-    model = load_hand(HAND)
-    assert again.actuated_joint_names == model.actuated_joint_names
-    assert again.tip_radius == pytest.approx(model.tip_radius)
+    assert r.text == files.urdf and ET.fromstring(r.text).get("name")
+    m = shared_client.get(f"/hands/{name}/mapping")
+    assert m.status_code == 200 and m.headers["content-type"].startswith("application/json")
+    assert m.text == files.mapping
+    # The two files make the model the server solves with.
+    again = hand_from_files(r.text, m.text, urdf_file=files.urdf_file)
+    assert again == load_hand(name)
 
 
 def test_tables_and_regions(shared_client: TestClient) -> None:
@@ -67,7 +83,8 @@ def test_samples_are_paged_in_order(shared_client: TestClient) -> None:
             break
     assert [(s["i"], s["j"]) for s in items] == [(i, j) for i in range(7) for j in range(7)]
     feasible = [s for s in items if s["feasible"]]
-    assert feasible and all(len(s["joints"]) == 16 for s in feasible)
+    joints = len(load_hand(HAND).actuated_joint_names)
+    assert feasible and all(len(s["joints"]) == joints for s in feasible)
     assert all(len(s["reference_point"]) == 3 for s in feasible)
     past = shared_client.get("/tables/1/samples", params={"offset": 1000}).json()
     assert past["items"] == [] and past["total"] == 49
@@ -131,9 +148,31 @@ def test_settings_from_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
     assert s.database_url == "sqlite:////tmp/x.db" and s.workers == 3
     assert s.admin_token is None and s.admin_token_bytes() is None  # blank: admin disabled
     assert s.build_command == ["builder", "--fast"] and s.build_on_start is False
+    assert s.build_hands == [] and s.build_order() == [s.default_hand]
     monkeypatch.setenv("GRASP_ADMIN_TOKEN", "secret")
     assert Settings().admin_token_bytes() == b"secret"
     assert "secret" not in repr(Settings())
+
+
+@pytest.mark.parametrize(
+    ("value", "hands"),
+    [
+        ("allegro_right,leap_right", ["allegro_right", "leap_right"]),
+        (" leap_right , allegro_left ,", ["leap_right", "allegro_left"]),
+        ("leap_right,leap_right", ["leap_right"]),
+        ('["leap_right", "my_hand"]', ["leap_right", "my_hand"]),
+        ("", []),
+    ],
+)
+def test_build_hands_from_the_environment(
+    monkeypatch: pytest.MonkeyPatch, value: str, hands: list[str]
+) -> None:
+    monkeypatch.setenv("GRASP_BUILD_HANDS", value)
+    monkeypatch.setenv("GRASP_DEFAULT_HAND", "leap_right")
+    s = Settings()
+    assert s.build_hands == hands
+    # the default hand first, then the others, each once
+    assert s.build_order() == ["leap_right", *(h for h in hands if h != "leap_right")]
 
 
 def test_logs_are_json_lines() -> None:

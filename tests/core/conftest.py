@@ -1,14 +1,9 @@
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 
 from service.core.hand_model import HandModel, load_hand
-
-SHARED_URDF = (
-    Path(__file__).resolve().parents[2].parent / "shared/hands/allegro_right/allegro_right.urdf"
-)
+from tests.core.hands import ALL_HANDS, SHIPPED, Hand, hand_under_test
 
 
 @pytest.fixture(scope="session")
@@ -16,8 +11,13 @@ def model() -> HandModel:
     return load_hand("allegro_right")
 
 
-@pytest.fixture(scope="session")
-def shared_urdf() -> str:
-    if not SHARED_URDF.exists():
-        pytest.skip(f"the public URDF is not at {SHARED_URDF}")
-    return SHARED_URDF.read_text()
+@pytest.fixture(scope="session", params=SHIPPED)
+def shipped(request: pytest.FixtureRequest) -> Hand:
+    """Each shipped hand."""
+    return hand_under_test(request.param)
+
+
+@pytest.fixture(scope="session", params=ALL_HANDS)
+def hand(request: pytest.FixtureRequest) -> Hand:
+    """Each shipped hand and each hand made for the tests (tests/core/made_hands.py)."""
+    return hand_under_test(request.param)

@@ -1,52 +1,146 @@
-"""Slow, loop-based references to cross-check the compiled kernels (not used at run time)."""
+"""Slow references to cross-check the compiled core, on yourdfpy's reading of a hand's URDF.
+
+Link poses come from :mod:`tests.core.urdf_fk` (yourdfpy), never from the project's kinematics.
+From the hand model only the declarations a URDF cannot make are taken: the finger roles, which
+link carries each fingertip sphere and where, and the joints the solver holds at rest.
+Frames: object frame O (DESIGN.md); a configuration's wrist pose (R, t) maps the URDF root
+link's frame into O, p_O = R p_root + t.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
+from scipy.optimize import linprog
 from scipy.spatial.transform import Rotation
 
-from service.core.hand_model import HandModel
+from service.core.hand_model import FINGER_ROLES, HandModel
+from tests.core.urdf_fk import UrdfBox, UrdfKinematics
 
 
-def link_poses(model: HandModel, q: np.ndarray) -> dict[str, np.ndarray]:
-    """Palm-frame 4x4 pose of every link, walking the URDF tree joint by joint."""
-    angles = dict(zip(model.actuated_joint_names, q, strict=True))
-    poses = {model.root_link: np.eye(4)}
-    pending = list(model.joints)
-    while pending:
-        for j in list(pending):
-            if j.parent not in poses:
-                continue
-            origin = np.eye(4)
-            origin[:3, :3] = Rotation.from_euler("xyz", j.rpy).as_matrix()
-            origin[:3, 3] = j.xyz
-            motion = np.eye(4)
-            if j.type == "revolute":
-                axis = np.asarray(j.axis) / np.linalg.norm(j.axis)
-                motion[:3, :3] = Rotation.from_rotvec(axis * angles[j.name]).as_matrix()
-            poses[j.child] = poses[j.parent] @ origin @ motion
-            pending.remove(j)
-    return poses
+def joint_cfg(names: Sequence[str], values: Sequence[float]) -> dict[str, float]:
+    return {n: float(v) for n, v in zip(names, values, strict=True)}
 
 
-def tip_centres_in_object(
-    model: HandModel, q: np.ndarray, wrist_rot: np.ndarray, wrist_pos: np.ndarray
+def radii(model: HandModel) -> np.ndarray:
+    """(4,) fingertip sphere radii, thumb, index, middle, ring."""
+    return np.array([model.tip(role).radius for role in FINGER_ROLES])
+
+
+def targets(width: float, r: np.ndarray) -> np.ndarray:
+    """(4, 3) fingertip-centre targets in O (index and ring: any y, shown as 0)."""
+    return np.array(
+        [
+            [-width / 2 - r[0], 0.0, 0.0],
+            [width / 2 + r[1], 0.0, 0.0],
+            [width / 2 + r[2], 0.0, 0.0],
+            [width / 2 + r[3], 0.0, 0.0],
+        ]
+    )
+
+
+def contact_normals() -> np.ndarray:
+    """(4, 3) the object's face normals the fingertips press along: +x thumb, -x the others."""
+    return np.array([[1.0, 0, 0], [-1.0, 0, 0], [-1.0, 0, 0], [-1.0, 0, 0]])
+
+
+def to_object(rot: np.ndarray, pos: np.ndarray, points: np.ndarray) -> np.ndarray:
+    return np.asarray(points) @ np.asarray(rot).T + np.asarray(pos)
+
+
+def tip_centres(model: HandModel, poses: dict[str, np.ndarray]) -> np.ndarray:
+    """(4, 3) fingertip sphere centres in the root frame: tip link pose ∘ TipSpec.centre."""
+    rows = []
+    for role in FINGER_ROLES:
+        tip = model.tip(role)
+        rows.append((poses[tip.link] @ np.array([*tip.centre, 1.0]))[:3])
+    return np.array(rows)
+
+
+def tip_angles(
+    model: HandModel, poses: dict[str, np.ndarray], tip_frame: np.ndarray, wrist_rot: np.ndarray
 ) -> np.ndarray:
-    """(4, 3) fingertip centres in O for one configuration, order T, I, M, R."""
-    poses = link_poses(model, q)
-    return np.array([wrist_rot @ poses[f.tip_link][:3, 3] + wrist_pos for f in model.fingers])
+    """(4, 2) Θ_F-11, Θ_F-12: the contact normal n (O's +x for the thumb, -x for the others)
+    in each fingertip's (pad normal, side, tip axis) frame ``tip_frame`` (4, 3, 3, columns, in
+    the tip link): Θ11 = atan2(n·axis, n·pad), Θ12 = asin(n·side)."""
+    out = np.zeros((4, 2))
+    for f, role in enumerate(FINGER_ROLES):
+        link_in_o = wrist_rot @ poses[model.tip(role).link][:3, :3]
+        n = tip_frame[f].T @ (link_in_o.T @ contact_normals()[f])
+        out[f] = np.arctan2(n[2], n[0]), np.arcsin(np.clip(n[1], -1.0, 1.0))
+    return out
 
 
-def box_points(model: HandModel, q: np.ndarray, n: int = 9) -> list[np.ndarray]:
-    """A lattice of n³ points inside every collision box, palm frame."""
-    poses = link_poses(model, q)
-    u = np.linspace(-1, 1, n)
+def obstacle_boxes(model: HandModel, fk: UrdfKinematics) -> list[UrdfBox]:
+    """The URDF's collision boxes, plus the model's boxes on links whose URDF collision is a
+    mesh (the mapping declares those; docs/hands.md)."""
+    boxes = fk.boxes()
+    with_boxes = {b.link for b in boxes}
+    for b in model.boxes:
+        if b.link not in with_boxes:
+            origin = np.eye(4)
+            origin[:3, :3] = Rotation.from_euler("xyz", b.rpy).as_matrix()
+            origin[:3, 3] = b.xyz
+            boxes.append(UrdfBox(b.link, np.asarray(b.size, dtype=float), origin))
+    return boxes
+
+
+def _box_in_object(
+    box: UrdfBox, poses: dict[str, np.ndarray], wrist_rot: np.ndarray, wrist_pos: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Centre (3,) and half edges as columns (3, 3) of a box in O."""
+    pose = poses[box.link] @ box.origin
+    centre = wrist_rot @ pose[:3, 3] + wrist_pos
+    return centre, wrist_rot @ pose[:3, :3] * (box.size / 2)
+
+
+def lowest_box_point(
+    boxes: list[UrdfBox],
+    poses: dict[str, np.ndarray],
+    wrist_rot: np.ndarray,
+    wrist_pos: np.ndarray,
+    half_width: float,
+) -> float:
+    """The lowest z in O of any box inside the column |x| <= w/2 (inf if none reaches it):
+    per box a linear programme in the box's own coordinates u in [-1, 1]^3."""
+    lowest = np.inf
+    for box in boxes:
+        centre, axes = _box_in_object(box, poses, wrist_rot, wrist_pos)
+        res = linprog(
+            axes[2],
+            A_ub=np.array([axes[0], -axes[0]]),
+            b_ub=np.array([half_width - centre[0], half_width + centre[0]]),
+            bounds=[(-1, 1)] * 3,
+        )
+        if res.status == 0:
+            lowest = min(lowest, centre[2] + res.fun)
+    return float(lowest)
+
+
+def box_lattice(
+    boxes: list[UrdfBox],
+    poses: dict[str, np.ndarray],
+    wrist_rot: np.ndarray,
+    wrist_pos: np.ndarray,
+    n: int = 9,
+) -> np.ndarray:
+    """A lattice of n³ points in every box (faces included), in O: (boxes · n³, 3)."""
+    u = np.linspace(-1.0, 1.0, n)
     grid = np.stack(np.meshgrid(u, u, u, indexing="ij"), -1).reshape(-1, 3)
     out = []
-    for b in model.boxes:
-        local = grid * (np.asarray(b.size) / 2)
-        rot = Rotation.from_euler("xyz", b.rpy).as_matrix()
-        in_link = local @ rot.T + np.asarray(b.xyz)
-        pose = poses[b.link]
-        out.append(in_link @ pose[:3, :3].T + pose[:3, 3])
-    return out
+    for box in boxes:
+        centre, axes = _box_in_object(box, poses, wrist_rot, wrist_pos)
+        out.append(centre + grid @ axes.T)
+    return np.concatenate(out) if out else np.zeros((0, 3))
+
+
+def flexion_signs(
+    fk: UrdfKinematics, poses: dict[str, np.ndarray], joints: Sequence[str]
+) -> np.ndarray:
+    """±1 per joint: whether its axis (in the root frame, from the URDF) points along the first
+    joint's or against it. The joints must be parallel (asserted)."""
+    axes = [poses[fk.child(j)][:3, :3] @ fk.axis(j) for j in joints]
+    cos = np.array([a @ axes[0] for a in axes])
+    np.testing.assert_allclose(np.abs(cos), 1.0, atol=1e-9, err_msg=f"{joints} not parallel")
+    return np.sign(cos)

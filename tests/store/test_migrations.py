@@ -150,3 +150,27 @@ def test_0002_keeps_the_model_of_sets_whose_hand_row_still_matches(url: str) -> 
         status = connection.execute(text("SELECT status FROM table_sets WHERE version = 2"))
         assert status.scalar() == "failed"
     engine.dispose()
+
+
+def test_0003_keeps_existing_hands_without_files_and_not_shipped(url: str) -> None:
+    db.upgrade_to_head(url)
+    db.downgrade(url, "0002")
+    engine = db.make_engine(url)
+    with engine.begin() as connection:
+        connection.execute(
+            text("INSERT INTO hands VALUES ('old_hand', '{}', :now, :now)"), {"now": "2026-01-01"}
+        )
+    db.upgrade_to_head(url)
+    with engine.begin() as connection:
+        row = connection.execute(text("SELECT urdf, mapping, shipped FROM hands")).one()
+        assert tuple(row) == (None, None, 0)
+    db.downgrade(url, "0002")
+    with engine.connect() as connection:
+        assert [c["name"] for c in inspect(connection).get_columns("hands")] == [
+            "name",
+            "model_json",
+            "created_at",
+            "updated_at",
+        ]
+        assert connection.execute(text("SELECT name FROM hands")).scalar() == "old_hand"
+    engine.dispose()

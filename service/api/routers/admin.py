@@ -12,7 +12,6 @@ from service.api.errors import ApiError, error_responses
 from service.api.query import resolve_hand
 from service.api.routers.tables import Version
 from service.api.schemas import MAX_GRID_SAMPLES, ActivateResponse, JobOut, RebuildRequest
-from service.api.served import hand_context, shipped_hands
 from service.store import repository
 from service.store.models import BuildJob
 
@@ -60,6 +59,10 @@ def _check_bounds(body: RebuildRequest) -> None:
 def rebuild(state: StateDep, body: RebuildRequest | None = None) -> dict[str, Any]:
     body = body or RebuildRequest()
     hand = resolve_hand(body.hand, state.settings.default_hand)
+    if state.hands.get(hand) is None:
+        with state.factory() as session:  # a hand imported since the last poll
+            state.hands.refresh(session)
+        state.known_hand(hand)  # 422 unknown_hand if the store has none of that name
     _check_bounds(body)
     overrides = body.model_dump(exclude={"hand", "activate"}, exclude_none=True)
     return job_out(state.runner.start(hand, overrides, activate=body.activate))
@@ -96,7 +99,8 @@ async def activate(version: Version, state: StateDep) -> dict[str, Any]:
         with state.factory.begin() as session:
             table_set = repository.get_table_set(session, version)
             hand = table_set.hand
-            model = hand_context(hand).model.to_json() if hand in shipped_hands() else None
+            # Served only with the stored model: a set built with another one is refused.
+            model = repository.get_hand(session, hand).model_json
             previous = repository.activate(session, hand, version, hand_model=model)
         state.tables.refresh()  # serve it before answering, not at the next poll
         return {"hand": hand, "version": version, "previous_version": previous}

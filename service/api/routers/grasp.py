@@ -21,18 +21,11 @@ from service.api.body import parse_json_body
 from service.api.errors import error_responses
 from service.api.examples import request_body
 from service.api.metrics import QUERY_METHOD
-from service.api.query import (
-    grasp_optimal,
-    hand_context,
-    pose_of,
-    resolve_hand,
-    searched,
-    table_answer,
-    table_query,
-)
+from service.api.query import grasp_optimal, pose_of, resolve_hand, searched, table_query
 from service.api.schemas import GraspAnswer, GraspBatchRequest, GraspBatchResponse, GraspRequest
 from service.api.state import AppState
 from service.core.answer import answer_json
+from service.core.grasp import Deferred
 from service.core.quality import QualityParams
 
 router = APIRouter(tags=["grasp"])
@@ -58,15 +51,16 @@ async def grasp(request: Request) -> Response:
         hand = resolve_hand(body.hand, state.settings.default_hand)
         served = state.served(hand)
         quality = served.quality if served is not None else QualityParams()
-        context, pose = hand_context(hand), pose_of(body)
+        model, pose = state.known_hand(hand).model, pose_of(body)
         answer = await state.run_heavy(
-            lambda: grasp_optimal(context, served, body.height, body.width, pose, quality)
+            lambda: grasp_optimal(model, served, body.height, body.width, pose, quality)
         )
     else:
-        query = table_query(state, body)
-        if query.needs_search:
-            query = await state.run_heavy(lambda: searched(query))
-        answer = table_answer(query)
+        result = table_query(state, body)
+        if isinstance(result, Deferred):
+            answer = await state.run_heavy(lambda: searched(result))
+        else:
+            answer = result
     return _json(answer_json(answer))
 
 

@@ -1,4 +1,4 @@
-"""Read endpoints for the shipped hand models, including their URDF."""
+"""Read endpoints for the stored hands (shipped and imported), with their URDF and mapping."""
 
 from __future__ import annotations
 
@@ -7,24 +7,33 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Path
 from starlette.responses import Response
 
-from service.api.deps import StateDep
+from service.api.deps import SessionDep, StateDep
 from service.api.errors import ApiError, error_responses
 from service.api.schemas import HandDetail, HandSummary
-from service.api.served import HandContext, hand_context, shipped_hands
-from service.core.urdf import urdf_from_hand
+from service.api.served import KnownHand
+from service.core.hand_model import FINGER_ROLES, HandModel
+from service.store import repository
 
 router = APIRouter(prefix="/hands", tags=["hands"])
 
+HandName = Annotated[str, Path(max_length=64, description="a hand's name (GET /hands)")]
 
-def _context(name: str) -> HandContext:
-    if name not in shipped_hands():
+
+def _known(state: StateDep, session: SessionDep, name: str) -> KnownHand:
+    """A hand the server knows; the store is read again first if it is new (an import since
+    the last poll), and 404 ``unknown_hand`` if the store has none of that name."""
+    known = state.hands.get(name)
+    if known is None:
+        state.hands.refresh(session)
+        known = state.hands.get(name)
+    if known is None:
         raise ApiError(
             404,
             "unknown_hand",
-            f"unknown hand {name!r}; available: {', '.join(sorted(shipped_hands()))}",
+            f"unknown hand {name!r}; available: {', '.join(state.hands.names())}",
             "name",
         )
-    return hand_context(name)
+    return known
 
 
 def _active(state: StateDep, name: str) -> int | None:
@@ -32,33 +41,53 @@ def _active(state: StateDep, name: str) -> int | None:
     return None if served is None else served.version
 
 
+def _fingertips(model: HandModel) -> dict[str, dict[str, Any]]:
+    return {
+        role: {"link": model.tip(role).link, "radius": model.tip(role).radius}
+        for role in FINGER_ROLES
+    }
+
+
+def _summary(state: StateDep, name: str, known: KnownHand) -> dict[str, Any]:
+    model = known.model
+    return {
+        "name": name,
+        "root_link": model.root_link,
+        "joints": model.actuated_joint_names,
+        "fingertips": _fingertips(model),
+        "shipped": known.shipped,
+        "active_table_version": _active(state, name),
+    }
+
+
 @router.get("", response_model=list[HandSummary])
-def list_hands(state: StateDep) -> list[dict[str, Any]]:
-    out = []
-    for name in sorted(shipped_hands()):
-        ctx = hand_context(name)
-        out.append(
-            {
-                "name": name,
-                "root_link": ctx.model.root_link,
-                "tip_radius": ctx.model.tip_radius,
-                "joints": ctx.joint_names,
-                "active_table_version": _active(state, name),
-            }
-        )
-    return out
-
-
-HandName = Annotated[str, Path(max_length=64, description="a hand's name (GET /hands)")]
+def list_hands(state: StateDep, session: SessionDep) -> list[dict[str, Any]]:
+    """Every stored hand, shipped and imported, with the table set served for it."""
+    state.hands.refresh(session)  # one small query: a hand imported a moment ago is listed
+    return [_summary(state, name, known) for name, known in sorted(state.hands.hands().items())]
 
 
 @router.get("/{name}", response_model=HandDetail, responses=error_responses(404, 422))
-def get_hand(name: HandName, state: StateDep) -> dict[str, Any]:
-    ctx = _context(name)
-    data = ctx.model.as_dict()
-    data["actuated_joints"] = ctx.joint_names
-    data["active_table_version"] = _active(state, name)
+def get_hand(name: HandName, state: StateDep, session: SessionDep) -> dict[str, Any]:
+    known = _known(state, session, name)
+    data = known.model.as_dict()
+    tree = data["joints"]  # the summary's "joints" are the actuated names; here, every joint
+    data.update(_summary(state, name, known))
+    data["joints"] = tree
+    data["actuated_joints"] = known.model.actuated_joint_names
     return data
+
+
+def _stored_text(session: SessionDep, name: str, what: str) -> str:
+    text: str | None = getattr(repository.get_hand(session, name), what)
+    if text is None:
+        raise ApiError(
+            404,
+            "not_found",
+            f"hand {name!r} has no stored {what}: it was stored before hands kept their URDF "
+            "and mapping; import it again with `python -m offline hand import`",
+        )
+    return text
 
 
 @router.get(
@@ -68,6 +97,22 @@ def get_hand(name: HandName, state: StateDep) -> dict[str, Any]:
         200: {"content": {"application/xml": {"schema": {"type": "string"}}}},
         **error_responses(404, 422),
     },
+    summary="The hand's URDF, as shipped or imported",
 )
-def get_urdf(name: HandName) -> Response:
-    return Response(urdf_from_hand(_context(name).model), media_type="application/xml")
+def get_urdf(name: HandName, state: StateDep, session: SessionDep) -> Response:
+    _known(state, session, name)
+    return Response(_stored_text(session, name, "urdf"), media_type="application/xml")
+
+
+@router.get(
+    "/{name}/mapping",
+    response_class=Response,
+    responses={
+        200: {"content": {"application/json": {"schema": {"type": "object"}}}},
+        **error_responses(404, 422),
+    },
+    summary="The hand's mapping file (docs/hands.md), as shipped or imported",
+)
+def get_mapping(name: HandName, state: StateDep, session: SessionDep) -> Response:
+    _known(state, session, name)
+    return Response(_stored_text(session, name, "mapping"), media_type="application/json")

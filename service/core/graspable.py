@@ -1,0 +1,29 @@
+"""Whether a hand can take the paper's grasp at all: checked when a hand is imported."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from service.core.hand_model import HandModel
+from service.core.search import optimal_configurations
+from service.core.structure import arrays_for_model
+
+# A flat object (5 mm high) across the widths a dexterous hand spans: if the thumb cannot
+# oppose the middle finger at any of these, no table of the hand would hold a single size.
+PROBE_HEIGHT = 0.005
+PROBE_WIDTHS = np.arange(0.01, 0.161, 0.01)
+
+
+def check_graspable(model: HandModel) -> float:
+    """The widest probe width the hand grasps; ``ValueError`` naming the hand if none."""
+    arrays = arrays_for_model(model)  # raises ValueError where the kinematics do not fit
+    widths = PROBE_WIDTHS
+    found = optimal_configurations(arrays, np.full(widths.size, PROBE_HEIGHT), widths)
+    valid = found.configurations.valid
+    if not valid.any():
+        raise ValueError(
+            f"hand {model.name!r}: the thumb cannot oppose the middle finger at any width from "
+            f"{widths[0]:.3f} m to {widths[-1]:.3f} m (object {PROBE_HEIGHT} m high): no "
+            "configuration with every joint within its range reaches both faces"
+        )
+    return float(widths[valid].max())
