@@ -123,8 +123,11 @@ class HandModel:
         return tip
 
     def rest_positions(self) -> dict[str, float]:
-        """Every actuated joint's rest angle (0 for joints no finger lists)."""
-        rest = dict.fromkeys(self.actuated_joint_names, 0.0)
+        """Every actuated joint's rest angle (joints no finger lists: 0 clamped into their
+        limits, as a mapping's default rest angle)."""
+        rest = {
+            j.name: min(max(0.0, j.lower), j.upper) for j in self.joints if j.type == "revolute"
+        }
         for f in self.fingers:
             rest.update(zip(f.joints, f.rest, strict=True))
         return rest

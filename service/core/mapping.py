@@ -144,7 +144,7 @@ class FingertipMapping(_Strict):
     pad: Vector | None = Field(
         default=None,
         description="Pad normal in the tip link's frame. Absent: the direction the tip moves "
-        "when the finger's last flexion joint turns positive.",
+        "when the finger's last flexion joint turns towards the middle of its range.",
     )
 
     @_model_validator(mode="after")

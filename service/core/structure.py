@@ -164,8 +164,10 @@ def _monotone_table(
 
     phi = np.linspace(lo - RANGE_MARGIN, hi + RANGE_MARGIN, 4 * TABLE_SIZE)
     d = distance(phi)
-    falling = np.diff(d) < 0
-    mid = int(np.searchsorted(phi, 0.5 * (lo + hi)))
+    mid = min(int(np.searchsorted(phi, 0.5 * (lo + hi))), phi.size - 2)
+    # the stretch around the range centre where the distance keeps the slope it has there:
+    # falling where positive angles close the finger, rising where negative ones do
+    falling = np.diff(d) < 0 if d[mid + 1] < d[mid] else np.diff(d) > 0
     a = mid
     while a > 0 and falling[a - 1]:
         a -= 1
@@ -175,7 +177,10 @@ def _monotone_table(
     if b - a <= 8:
         return None
     grid = np.linspace(phi[a], phi[b], TABLE_SIZE)
-    return distance(grid)[::-1].copy(), grid[::-1].copy()
+    dist = distance(grid)
+    if dist[-1] < dist[0]:  # stored with the distance increasing
+        return dist[::-1].copy(), grid[::-1].copy()
+    return dist, grid
 
 
 class _Flexion(NamedTuple):
@@ -255,7 +260,10 @@ def _tip_frame(
     along = centre_root - joint_pose[:3, 3]
     along = _unit(along - (along @ axis) * axis)
     if finger.tip.pad is None:
-        pad = np.cross(axis, along)  # where a positive turn of the last joint moves the tip
+        # where the tip moves as the last joint turns towards the middle of its range: a
+        # finger closes further than it opens, whichever sign its URDF axis gives closing
+        closing = 1.0 if last_flex.lower + last_flex.upper >= 0.0 else -1.0
+        pad = closing * np.cross(axis, along)
     else:
         pad = tip_rot @ _unit(finger.tip.pad)
         pad = pad - (pad @ along) * along
@@ -334,9 +342,11 @@ def hand_arrays(model: HandModel) -> HandArrays:
     )
     _require(
         len(thumb.functions) >= 3
+        and thumb.functions[0] != "flexion"
         and thumb.functions[1] != "flexion"
         and all(fn == "flexion" for fn in thumb.functions[2:]),
-        "thumb: after the reference joint, one rotation or abduction joint, then flexion joints",
+        f"finger {thumb.name!r}: the reference joint (abduction or rotation), then one rotation "
+        "or abduction joint, then flexion joints",
     )
     turn = model.joint(thumb.joints[1])
     turn_pose = poses[turn.child]

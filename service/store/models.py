@@ -174,7 +174,7 @@ class TableSet(Base):
 class Sample(Base):
     """One grid point of a table set: the optimal configuration for one [height, width].
 
-    ``ref_x/y/z`` is P_T-C in the object frame; ``joints`` the 16 joint angles in the URDF's
+    ``ref_x/y/z`` is P_T-C in the object frame; ``joints`` the hand's joint angles in the URDF's
     order; ``q_table``/``table_valid`` are filled by validation (Q from the fitted surfaces).
     Values a failed solve does not produce are NULL.
     """

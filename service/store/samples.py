@@ -63,7 +63,7 @@ def insert_samples(session: Session, version: int, columns: Mapping[str, Any]) -
     """Insert samples into a ``building`` set from equal-length columns; the number inserted.
 
     ``columns`` maps names of ``SAMPLE_COLUMNS`` to numpy arrays or sequences; ``joints`` is
-    ``(n, 16)``. Required: i, j, height, width, feasible, status, q, q_hand, q_fingertips,
+    ``(n, joints)``. Required: i, j, height, width, feasible, status, q, q_hand, q_fingertips,
     q_height; omitted optional columns are NULL, as are NaN/inf and None values in them.
     One executemany: 40,000 rows take a fraction of a second on SQLite.
     """

@@ -16,16 +16,19 @@ from scipy.spatial.transform import Rotation
 from service.api.served import Lookup, ServedTable
 from service.core.answer import Pose, grasp_answers
 from service.core.hand_model import FINGER_ROLES, load_hand
-from service.core.kernels import link_poses_batch
 from service.core.solver import solve_configurations
 from service.core.structure import arrays_for
 from service.core.tables import GraspTable
 from tests.api import minibuild
 from tests.api.conftest import make_settings, serve
+from tests.core import reference
+from tests.core.urdf_fk import shipped_kinematics
 
-HAND = "allegro_right"
+HAND = minibuild.HAND
 ARRAYS = arrays_for(HAND)
-TIP_RADII = np.array([load_hand(HAND).tip(role).radius for role in FINGER_ROLES])
+MODEL = load_hand(HAND)
+URDF_FK = shipped_kinematics(HAND)
+TIP_RADII = np.array([MODEL.tip(role).radius for role in FINGER_ROLES])
 FK_TOL = 1e-6  # m: the solver's contacts are exact up to its Newton tolerance (~1e-9)
 (H0, H1), (W0, W1) = minibuild.HEIGHT, minibuild.WIDTH
 
@@ -60,9 +63,11 @@ def random_pose(rng: np.random.Generator) -> dict[str, list[float]]:
 
 
 def fingertips_in_object(answer: dict[str, Any], pose: dict[str, Any] | None) -> np.ndarray:
-    """FK of the returned joints, placed by the returned wrist pose, expressed in O (4, 3)."""
-    q = np.asarray(answer["joints"]["position"])[None, :]
-    palm2tips = link_poses_batch(q, ARRAYS)[0, ARRAYS.tip_link, :3, 3]
+    """The fingertip sphere centres of the returned joints through the hand's URDF (yourdfpy,
+    not the project's kinematics), placed by the returned wrist pose, in O (4, 3)."""
+    joints = answer["joints"]
+    poses = URDF_FK.poses(reference.joint_cfg(joints["name"], joints["position"]))
+    palm2tips = reference.tip_centres(MODEL, poses)
     wrist = answer["wrist"]
     frame2palm = pose_matrix(wrist["position"], wrist["orientation"])
     tips = palm2tips @ frame2palm[:3, :3].T + frame2palm[:3, 3]

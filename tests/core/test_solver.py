@@ -25,7 +25,7 @@ from service.core.search import (
     optimal_configurations,
 )
 from service.core.solver import Configurations, solve_configurations
-from service.core.structure import hand_arrays
+from service.core.structure import PARALLEL_TOL, hand_arrays
 from service.core.urdf import urdf_from_hand
 from tests.core import reference
 from tests.core.hands import SHIPPED, Hand, hand_under_test
@@ -390,11 +390,13 @@ def test_cli_solve_refuses_ungraspable_sizes() -> None:
 
 
 @pytest.mark.parametrize("name", SHIPPED)
-def test_a_nearly_parallel_flexion_axis_is_refused_or_solved_exactly(name: str) -> None:
-    """hand_arrays treats flexion axes within PARALLEL_TOL of parallel as parallel: a hand it
-    accepts must still get its fingertips onto their targets (or be refused, "not parallel").
-    Here the middle finger's second flexion axis is turned by 1 mrad, which its check
-    (1 - |cos| < PARALLEL_TOL = 1e-6, i.e. up to 1.4 mrad) lets through."""
+@pytest.mark.parametrize("tilt_rad", [1e-3, 5e-7])
+def test_a_nearly_parallel_flexion_axis_is_refused_or_solved_exactly(
+    name: str, tilt_rad: float
+) -> None:
+    """hand_arrays treats flexion axes within PARALLEL_TOL (1e-5 rad) of parallel as parallel:
+    the middle finger's second flexion axis turned by 1 mrad is refused ("not parallel"); turned
+    by 0.5 µrad it is accepted, and its fingertips must still reach their targets."""
     base = hand_under_test(name).model
     middle = base.finger("middle")
     second = [j for j, fn in zip(middle.joints, middle.functions, strict=True) if fn == "flexion"][
@@ -402,16 +404,16 @@ def test_a_nearly_parallel_flexion_axis_is_refused_or_solved_exactly(name: str) 
     ]
     axis = np.asarray(base.joint(second).axis, dtype=float)
     tilt = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
-    a = Rotation.from_rotvec(1e-3 * tilt / np.linalg.norm(tilt)).apply(axis).tolist()
+    a = Rotation.from_rotvec(tilt_rad * tilt / np.linalg.norm(tilt)).apply(axis).tolist()
     joints = tuple(
         replace(j, axis=(a[0], a[1], a[2])) if j.name == second else j for j in base.joints
     )
     model = replace(base, name=f"{name}_tilted", joints=joints)
-    try:
-        arrays = hand_arrays(model)
-    except ValueError as exc:
-        assert "not parallel" in str(exc)
+    if tilt_rad > PARALLEL_TOL:
+        with pytest.raises(ValueError, match="not parallel"):
+            hand_arrays(model)
         return
+    arrays = hand_arrays(model)
     fk = load_urdf_text(urdf_from_hand(model))
     h = np.array([s[0] for s in CANDIDATES[:3]])
     w = np.array([s[1] for s in CANDIDATES[:3]])
