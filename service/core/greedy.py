@@ -10,7 +10,7 @@ from numba import njit
 from service.core.ik import HALLOW, INLIM, Q0, STATUS, is_valid
 from service.core.kernels import pose_scratch
 from service.core.steps import solve_one
-from service.core.structure import FloatArray, HandArrays
+from service.core.structure import C_STEP_I, F_TIP_RADIUS, FloatArray, HandArrays
 
 # Probe lattice around step (i)'s point before climbing: offsets of ±2 cells of PROBE_CELL in
 # x, y and z. Q is a product of 25 factors with exponential tails, so greedy ascent from one
@@ -53,9 +53,9 @@ def initial_reference(hand: HandArrays, width: float, out: FloatArray) -> None:
     interpolated between the hand's extreme distances in proportion to D_TS-MS / D_TS-MS max.
     When they do not meet, the point between them on the grasp plane is used.
     """
-    cm = 0.5 * width + hand.tip_radius[2]  # P_M-S at x = +cm
-    ct = 0.5 * width + hand.tip_radius[0]  # P_T-S at x = -ct
-    d_ms_min, d_ms_max, d_ts_min, d_ts_max, d_tm_max = hand.step_i
+    cm = 0.5 * width + hand.fingers[2, F_TIP_RADIUS]  # P_M-S at x = +cm
+    ct = 0.5 * width + hand.fingers[0, F_TIP_RADIUS]  # P_T-S at x = -ct
+    d_ms_min, d_ms_max, d_ts_min, d_ts_max, d_tm_max = hand.constants[C_STEP_I : C_STEP_I + 5]
     ratio = (cm + ct) / d_tm_max
     r1 = d_ms_min + (d_ms_max - d_ms_min) * ratio
     r2 = d_ts_min + (d_ts_max - d_ts_min) * ratio

@@ -17,7 +17,27 @@ from numba import njit
 from service.core.kernels import (
     joint_quality,
 )
-from service.core.structure import RANGE_MARGIN, THUMB_SCAN, FloatArray, HandArrays, IntArray
+from service.core.structure import (
+    C_SCAN,
+    C_THUMB_AXIS,
+    C_TURN_AXIS,
+    C_TURN_POS,
+    C_TURN_ROT,
+    F_CENTRE,
+    F_FRAME,
+    F_ORIGIN,
+    F_SIGN,
+    F_VEC,
+    F_Y0,
+    I_COUNT,
+    I_Q,
+    MAX_FLEX,
+    RANGE_MARGIN,
+    THUMB_SCAN,
+    FloatArray,
+    HandArrays,
+    IntArray,
+)
 
 # Output row layout of solve_one (a flat float64 row keeps the compiled interface small); the
 # hand's joint angles come last, so the row is Q0 + n floats for a hand of n joints.
@@ -72,7 +92,7 @@ def _flex_sum_cs(
     vec: FloatArray, count: int, c1: float, s1: float
 ) -> tuple[float, float, float, float]:
     """Equal-flexion tip (x, z) in a finger's canonical frame and its derivative in phi, from
-    phi's cosine and sine; ``vec`` (K, 2) its links, ``count`` how many. Link k (from flexion
+    phi's cosine and sine; ``vec`` (2K,) its links' (x, z), ``count`` how many. Link k (from flexion
     joint k to the next, or to the tip centre) turns by k·phi."""
     ck = 1.0
     sk = 0.0
@@ -82,8 +102,8 @@ def _flex_sum_cs(
     dz = 0.0
     for k in range(count):
         ck, sk = ck * c1 - sk * s1, sk * c1 + ck * s1  # angle addition: cos, sin of (k+1)·phi
-        lx = vec[k, 0]
-        lz = vec[k, 1]
+        lx = vec[2 * k]
+        lz = vec[2 * k + 1]
         px = lx * ck + lz * sk
         pz = lz * ck - lx * sk
         x += px
@@ -122,10 +142,10 @@ def flex_from_distance(hand: HandArrays, f: int, distance: float) -> tuple[bool,
     i = lo
     t = (distance - table_d[i]) / (table_d[i + 1] - table_d[i])
     phi = table_phi[i] + t * (table_phi[i + 1] - table_phi[i])
-    c = hand.flex_centre[f]
-    vec = hand.flex_vec[f]
-    count = hand.flex_count[f]
-    oy = hand.flex_y0[f] - c[1]
+    c = hand.fingers[f, F_CENTRE : F_CENTRE + 3]
+    vec = hand.fingers[f, F_VEC : F_VEC + 2 * MAX_FLEX]
+    count = hand.finger_index[f, I_COUNT]
+    oy = hand.fingers[f, F_Y0] - c[1]
     off = oy * oy
     for _ in range(2):  # from ~1e-6 rad: 1e-12 after one step, round-off after two
         x, z, dx, dz = _flex_sum(vec, count, phi)
@@ -153,8 +173,7 @@ def set_flexion(
 @njit(cache=True, nogil=True)
 def flex_point(hand: HandArrays, f: int, phi: float, out: FloatArray) -> None:
     """Finger ``f``'s tip centre at equal flexion phi, in its chain's frame (root or thumb)."""
-    chain = (hand.flex_vec[f], hand.flex_count[f], hand.flex_y0[f], hand.flex_origin[f],
-             hand.flex_frame[f])  # fmt: skip
+    chain = _chain(hand, f)
     flex_point_cs(chain, math.cos(phi), math.sin(phi), out)
 
 
@@ -165,7 +184,7 @@ def flex_point_cs(chain: Any, c1: float, s1: float, out: FloatArray) -> None:
     vec, count, y, o, m = chain
     x, z, _, _ = _flex_sum_cs(vec, count, c1, s1)
     for i in range(3):
-        out[i] = o[i] + m[i, 0] * x + m[i, 1] * y + m[i, 2] * z
+        out[i] = o[i] + m[3 * i] * x + m[3 * i + 1] * y + m[3 * i + 2] * z
 
 
 @njit(cache=True, nogil=True)
@@ -197,13 +216,14 @@ def wrist_angles(v0: FloatArray, v: FloatArray) -> tuple[bool, float, float]:
 
 @njit(cache=True, nogil=True)
 def wrist_rotation(th4: float, th5: float, base: FloatArray, out: FloatArray) -> None:
-    """R = Ry(Θ_H-4)·Rx(Θ_H-5)·R0, R0 = ``base`` (the palm's axes in O at zero angles)."""
+    """R = Ry(Θ_H-4)·Rx(Θ_H-5)·R0, R0 = ``base`` (the palm's axes in O at zero angles, a
+    row-major 3x3 as 9 floats)."""
     c4, s4 = math.cos(th4), math.sin(th4)
     c5, s5 = math.cos(th5), math.sin(th5)
     m = ((c4, s4 * s5, s4 * c5), (0.0, c5, -s5), (-s4, c4 * s5, c4 * c5))
     for i in range(3):
         for j in range(3):
-            out[i, j] = m[i][0] * base[0, j] + m[i][1] * base[1, j] + m[i][2] * base[2, j]
+            out[i, j] = m[i][0] * base[j] + m[i][1] * base[3 + j] + m[i][2] * base[6 + j]
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -212,10 +232,16 @@ def _dot(a: FloatArray, b: FloatArray) -> float:
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _thumb_chain(hand: HandArrays) -> Any:
-    """The thumb's flexion chain, as :func:`flex_point_cs` reads it."""
-    return (hand.flex_vec[0], hand.flex_count[0], hand.flex_y0[0], hand.flex_origin[0],
-            hand.flex_frame[0])  # fmt: skip
+def _chain(hand: HandArrays, f: int) -> Any:
+    """Finger ``f``'s flexion chain, as :func:`flex_point_cs` reads it."""
+    row = hand.fingers[f]
+    return (
+        row[F_VEC : F_VEC + 2 * MAX_FLEX],
+        hand.finger_index[f, I_COUNT],
+        row[F_Y0],
+        row[F_ORIGIN : F_ORIGIN + 3],
+        row[F_FRAME : F_FRAME + 9],
+    )
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -304,8 +330,8 @@ def _thumb_angles(
     g: FloatArray,
 ) -> tuple[float, float]:  # fmt: skip
     """The reference and rotation joints' angles at a root phi of branch ``sigma``."""
-    chain = _thumb_chain(hand)
-    a = hand.thumb_turn_axis
+    chain = _chain(hand, 0)
+    a = hand.constants[C_TURN_AXIS : C_TURN_AXIS + 3]
     _, _, _, big_a, big_b, d, root = _thumb_residuals(chain, a, math.cos(phi), math.sin(phi), c, g)
     r2 = big_a * big_a + big_b * big_b
     cos_t = (big_a * d - sigma * big_b * root) / r2
@@ -318,13 +344,13 @@ def _thumb_angles(
     w0 = g[0] * cos_t + cx * sin_t + a[0] * ag * (1.0 - cos_t)
     w1 = g[1] * cos_t + cy * sin_t + a[1] * ag * (1.0 - cos_t)
     w2 = g[2] * cos_t + cz * sin_t + a[2] * ag * (1.0 - cos_t)
-    rot = hand.thumb_turn_rot
-    p = hand.thumb_turn_pos
-    u0 = p[0] + rot[0, 0] * w0 + rot[0, 1] * w1 + rot[0, 2] * w2
-    u1 = p[1] + rot[1, 0] * w0 + rot[1, 1] * w1 + rot[1, 2] * w2
-    u2 = p[2] + rot[2, 0] * w0 + rot[2, 1] * w1 + rot[2, 2] * w2
+    rot = hand.constants[C_TURN_ROT : C_TURN_ROT + 9]
+    p = hand.constants[C_TURN_POS : C_TURN_POS + 3]
+    u0 = p[0] + rot[0] * w0 + rot[1] * w1 + rot[2] * w2
+    u1 = p[1] + rot[3] * w0 + rot[4] * w1 + rot[5] * w2
+    u2 = p[2] + rot[6] * w0 + rot[7] * w1 + rot[8] * w2
     # the reference joint turns u onto the target about its axis
-    ax = hand.thumb_axis
+    ax = hand.constants[C_THUMB_AXIS : C_THUMB_AXIS + 3]
     along = (ax[0] * u0 + ax[1] * u1 + ax[2] * u2) * _dot(ax, target)
     kx = u1 * target[2] - u2 * target[1]
     ky = u2 * target[0] - u0 * target[2]
@@ -348,27 +374,27 @@ def thumb_ik(hand: HandArrays, target: FloatArray, decay: float, q: FloatArray) 
     score best in the quality measure is kept. Writes the thumb's angles into ``q``.
     """
     lim = hand.limits
-    ax = hand.thumb_axis
-    rot = hand.thumb_turn_rot
-    p = hand.thumb_turn_pos
+    ax = hand.constants[C_THUMB_AXIS : C_THUMB_AXIS + 3]
+    rot = hand.constants[C_TURN_ROT : C_TURN_ROT + 9]
+    p = hand.constants[C_TURN_POS : C_TURN_POS + 3]
     c = np.empty(10)
     for i in range(3):  # the reference axis b and the rotation joint's offset e, in its frame
-        c[i] = rot[0, i] * ax[0] + rot[1, i] * ax[1] + rot[2, i] * ax[2]
-        c[3 + i] = rot[0, i] * p[0] + rot[1, i] * p[1] + rot[2, i] * p[2]
-    a = hand.thumb_turn_axis
+        c[i] = rot[i] * ax[0] + rot[3 + i] * ax[1] + rot[6 + i] * ax[2]
+        c[3 + i] = rot[i] * p[0] + rot[3 + i] * p[1] + rot[6 + i] * p[2]
+    a = hand.constants[C_TURN_AXIS : C_TURN_AXIS + 3]
     c[6] = a[0] * c[0] + a[1] * c[1] + a[2] * c[2]
     c[7] = a[0] * c[3] + a[1] * c[4] + a[2] * c[5]
     c[8] = _dot(ax, target) - _dot(ax, p)  # what the rotation joint must give along the axis
     c[9] = _dot(p, p) - _dot(target, target)
     g = np.empty(3)
-    chain = _thumb_chain(hand)
-    turn_axis = hand.thumb_turn_axis
-    lo, hi = hand.thumb_scan[0], hand.thumb_scan[1]
+    chain = _chain(hand, 0)
+    turn_axis = a
+    lo, hi = hand.constants[C_SCAN], hand.constants[C_SCAN + 1]
     step = (hi - lo) / THUMB_SCAN
     tq = hand.thumb_q
-    fq = hand.flex_q[0]
-    fs = hand.flex_sign[0]
-    n_flex = hand.flex_count[0]
+    fq = hand.finger_index[0, I_Q : I_Q + MAX_FLEX]
+    fs = hand.fingers[0, F_SIGN : F_SIGN + MAX_FLEX]
+    n_flex = hand.finger_index[0, I_COUNT]
     best_q = -1.0
     best_base = 0.0
     best_turn = 0.0
@@ -420,7 +446,7 @@ def thumb_ik(hand: HandArrays, target: FloatArray, decay: float, q: FloatArray) 
         return False
     q[tq[0]] = best_base
     q[tq[1]] = best_turn
-    set_flexion(hand.flex_q[0], hand.flex_sign[0], n_flex, best_phi, best_phi, q)
+    set_flexion(fq, fs, n_flex, best_phi, best_phi, q)
     return True
 
 
@@ -451,20 +477,21 @@ def finger_on_face(
     the first flexion joint gives the flexion φ; the first flexion joint then turns the whole
     finger onto the target (Θ8 = φ + Δ, Θ9 = Θ10 = φ).
     """
-    o = hand.flex_origin[f]
-    m = hand.flex_frame[f]
+    row = hand.fingers[f]
+    o = row[F_ORIGIN : F_ORIGIN + 3]
+    m = row[F_FRAME : F_FRAME + 9]  # row-major: column k is m[k], m[3 + k], m[6 + k]
     # the canonical frame's origin in O, and its axes x, y, z in O (scalars: numba allocates
     # every small array, and a few allocations cost as much as this whole step)
     ob0 = wrist_pos[0] + wrist_rot[0, 0] * o[0] + wrist_rot[0, 1] * o[1] + wrist_rot[0, 2] * o[2]
     ob1 = wrist_pos[1] + wrist_rot[1, 0] * o[0] + wrist_rot[1, 1] * o[1] + wrist_rot[1, 2] * o[2]
     ob2 = wrist_pos[2] + wrist_rot[2, 0] * o[0] + wrist_rot[2, 1] * o[1] + wrist_rot[2, 2] * o[2]
-    ex0, ex1, ex2 = _rotate(wrist_rot, m[0, 0], m[1, 0], m[2, 0])
-    ey0, ey1, ey2 = _rotate(wrist_rot, m[0, 1], m[1, 1], m[2, 1])
-    ez0, ez1, ez2 = _rotate(wrist_rot, m[0, 2], m[1, 2], m[2, 2])
+    ex0, ex1, ex2 = _rotate(wrist_rot, m[0], m[3], m[6])
+    ey0, ey1, ey2 = _rotate(wrist_rot, m[1], m[4], m[7])
+    ez0, ez1, ez2 = _rotate(wrist_rot, m[2], m[5], m[8])
     if abs(ey1) < 1e-9:
         return False
     # (target - ob)·ey = y0 with target = (face_x, y, 0)
-    y = ob1 + (hand.flex_y0[f] - ey0 * (face_x - ob0) - ey2 * (0.0 - ob2)) / ey1
+    y = ob1 + (row[F_Y0] - ey0 * (face_x - ob0) - ey2 * (0.0 - ob2)) / ey1
     d0 = face_x - ob0
     d1 = y - ob1
     d2 = 0.0 - ob2
@@ -473,8 +500,9 @@ def finger_on_face(
     ok, phi = flex_from_distance(hand, f, math.hypot(ux, uz))
     if not ok:
         return False
-    count = hand.flex_count[f]
-    x, z, _, _ = _flex_sum(hand.flex_vec[f], count, phi)
+    count = hand.finger_index[f, I_COUNT]
+    x, z, _, _ = _flex_sum(row[F_VEC : F_VEC + 2 * MAX_FLEX], count, phi)
     first = _wrap(phi + math.atan2(ux, uz) - math.atan2(x, z))
-    set_flexion(hand.flex_q[f], hand.flex_sign[f], count, first, phi, q)
+    fq = hand.finger_index[f, I_Q : I_Q + MAX_FLEX]
+    set_flexion(fq, row[F_SIGN : F_SIGN + MAX_FLEX], count, first, phi, q)
     return True

@@ -44,12 +44,27 @@ from service.core.kernels import (
     pose_scratch,
     tip_quality,
 )
-from service.core.structure import FloatArray, HandArrays
+from service.core.structure import (
+    C_THUMB_POS,
+    C_THUMB_ROT,
+    C_TIP_RANGES,
+    C_WRIST_BASE,
+    F_SIGN,
+    F_TIP_CENTRE,
+    F_TIP_FRAME,
+    F_TIP_RADIUS,
+    I_COUNT,
+    I_Q,
+    I_TIP,
+    MAX_FLEX,
+    FloatArray,
+    HandArrays,
+)
 
 
 @njit(cache=True, nogil=True)
 def sum_row(m: FloatArray, i: int, v: FloatArray) -> float:
-    return m[i, 0] * v[0] + m[i, 1] * v[1] + m[i, 2] * v[2]
+    return m[3 * i] * v[0] + m[3 * i + 1] * v[1] + m[3 * i + 2] * v[2]
 
 
 @njit(cache=True, nogil=True)
@@ -82,7 +97,9 @@ def solve_one(
     if not (height > 0.0 and width > 0.0 and math.isfinite(height) and math.isfinite(width)):
         _fail(out, BAD_INPUT)
         return 0.0
-    radius = hand.tip_radius
+    radius = hand.fingers[:, F_TIP_RADIUS]
+    tc_root = hand.constants[C_THUMB_POS : C_THUMB_POS + 3]
+    base = hand.constants[C_WRIST_BASE : C_WRIST_BASE + 9]
     q = out[Q0 : Q0 + hand.limits.shape[0]]
     q[:] = hand.rest
     # (ii) middle finger: abduction at rest, equal flexion matching |P_M-S - P_T-C|
@@ -94,27 +111,34 @@ def solve_one(
     if not ok:
         _fail(out, MIDDLE_UNREACHABLE)
         return 0.0
-    set_flexion(hand.flex_q[2], hand.flex_sign[2], hand.flex_count[2], phi, phi, q)
+    set_flexion(
+        hand.finger_index[2, I_Q : I_Q + MAX_FLEX],
+        hand.fingers[2, F_SIGN : F_SIGN + MAX_FLEX],
+        hand.finger_index[2, I_COUNT],
+        phi,
+        phi,
+        q,
+    )
     # P_M-S in the root frame straight from the equal-flexion sum (no full FK needed yet)
     p_ms = np.empty(3)
     flex_point(hand, 2, phi, p_ms)
     d_palm = np.empty(3)
     for i in range(3):
-        d_palm[i] = p_ms[i] - hand.thumb_pos[i]
+        d_palm[i] = p_ms[i] - tc_root[i]
     v0 = np.empty(3)
     for i in range(3):  # R0 @ d_palm, by hand: numba's @ goes through BLAS, slow at 3x3
-        v0[i] = sum_row(hand.wrist_base, i, d_palm)
+        v0[i] = sum_row(base, i, d_palm)
     ok, th4, th5 = wrist_angles(v0, v)
     if not ok:
         _fail(out, NO_WRIST_ORIENTATION)
         return 0.0
     wr = out[WROT : WROT + 9].reshape(3, 3)
-    wrist_rotation(th4, th5, hand.wrist_base, wr)
+    wrist_rotation(th4, th5, base, wr)
     wp = out[WPOS : WPOS + 3]
     for i in range(3):  # (vi) the root link's position from P_T-C
         wp[i] = tc[i]
         for j in range(3):
-            wp[i] -= wr[i, j] * hand.thumb_pos[j]
+            wp[i] -= wr[i, j] * tc_root[j]
     out[WANG] = th4
     out[WANG + 1] = th5
     out[WANG + 2] = 0.0
@@ -126,9 +150,9 @@ def solve_one(
     t_joint = np.zeros(3)
     for i in range(3):
         t_palm_i = wr[0, i] * t_obj[0] + wr[1, i] * t_obj[1] + wr[2, i] * t_obj[2]
-        t_palm_i -= hand.thumb_pos[i]
+        t_palm_i -= tc_root[i]
         for j in range(3):
-            t_joint[j] += hand.thumb_rot[i, j] * t_palm_i
+            t_joint[j] += hand.constants[C_THUMB_ROT + 3 * i + j] * t_palm_i
     if not thumb_ik(hand, t_joint, decay[0], q):
         _fail(out, THUMB_UNREACHABLE)
         return 0.0
@@ -170,14 +194,15 @@ def _score(
     q_tips = 1.0
     n = np.empty(3)
     for f in range(4):
-        k = hand.tip_link[f]
+        k = hand.finger_index[f, I_TIP]
+        row = hand.fingers[f]
         sign = 1.0 if f == 0 else -1.0  # contact normal: +x for the thumb, -x for the others
-        frame = hand.tip_frame[f]
+        frame = row[F_TIP_FRAME : F_TIP_FRAME + 9]  # row-major 3x3
         for c in range(3):  # the normal on the pad, side and tip axis of the fingertip
             acc = 0.0
             for i in range(3):
-                col = rot[k, i, 0] * frame[0, c] + rot[k, i, 1] * frame[1, c]
-                col += rot[k, i, 2] * frame[2, c]
+                col = rot[k, i, 0] * frame[c] + rot[k, i, 1] * frame[3 + c]
+                col += rot[k, i, 2] * frame[6 + c]
                 acc += wr[0, i] * col
             n[c] = sign * acc
         th11 = math.atan2(n[2], n[0])
@@ -185,12 +210,12 @@ def _score(
         out[TANG + 2 * f] = th11
         out[TANG + 2 * f + 1] = th12
         for i, angle in ((0, th11), (1, th12)):
-            lo = hand.tip_ranges[i, 0]
-            hi = hand.tip_ranges[i, 1]
+            lo = hand.constants[C_TIP_RANGES + 2 * i]
+            hi = hand.constants[C_TIP_RANGES + 2 * i + 1]
             q_tips *= tip_quality(angle, lo, hi, decay[1])
             if angle < lo - LIMIT_TOL or angle > hi + LIMIT_TOL:
                 inside = False
-        centre = hand.tip_centre[f]
+        centre = row[F_TIP_CENTRE : F_TIP_CENTRE + 3]
         for i in range(3):
             c_palm = pos[k, i]
             for j in range(3):
@@ -203,7 +228,7 @@ def _score(
             n[i] = c
         for i in range(3):
             out[TIPS + 3 * f + i] = n[i]
-            out[CONT + 3 * f + i] = n[i] + (sign * hand.tip_radius[f] if i == 0 else 0.0)
+            out[CONT + 3 * f + i] = n[i] + (sign * row[F_TIP_RADIUS] if i == 0 else 0.0)
     h_allow = allowed_height(hand, 0.5 * width, wr, wp, rot, pos)
     q_height = height_quality(h_allow, height, decay[2])
     out[HALLOW] = h_allow

@@ -42,11 +42,45 @@ MAX_FLEX = 4  # flexion joints per finger the kernels hold
 PARALLEL_TOL = 1e-5
 
 
+# Columns of HandArrays.fingers (one row per finger, FINGER_ROLES order) ...
+F_TIP_CENTRE = 0  # sphere centre in the tip link, 3
+F_TIP_RADIUS = 3
+F_TIP_FRAME = 4  # pad normal, side, tip axis as the columns of a row-major 3x3, in the tip link
+F_SIGN = 13  # URDF angle = sign · canonical flexion angle, per flexion joint (K)
+F_VEC = F_SIGN + MAX_FLEX  # link k's (x, z) in the canonical frame at zero flexion (K × 2)
+F_Y0 = F_VEC + 2 * MAX_FLEX  # the tip centre's canonical y (off the flexion plane)
+F_ORIGIN = F_Y0 + 1  # first flexion joint; root frame (thumb: its rotation joint's frame), 3
+F_FRAME = F_ORIGIN + 3  # canonical axes as the columns of a row-major 3x3, same frame
+F_CENTRE = F_FRAME + 9  # point the equal-flexion distance is measured from, canonical, 3
+F_SIZE = F_CENTRE + 3
+# ... of HandArrays.finger_index ...
+I_TIP = 0  # link index of the fingertip
+I_COUNT = 1  # flexion joints of the finger
+I_Q = 2  # their joint-vector indices (K), -1 past the count
+I_SIZE = I_Q + MAX_FLEX
+# ... and of HandArrays.constants (row-major 3x3 matrices).
+C_THUMB_ROT = 0  # reference joint origin rotation in the root link
+C_THUMB_POS = 9  # the reference point P_T-C in the root link
+C_THUMB_AXIS = 12  # reference joint axis in its child frame
+C_TURN_ROT = 15  # the thumb's rotation joint origin in the reference child frame
+C_TURN_POS = 24
+C_TURN_AXIS = 27  # rotation joint axis in its child frame
+C_SCAN = 30  # flexion interval scanned for thumb solutions, 2
+C_STEP_I = 32  # D_TC-MS min/max, D_TC-TS min/max, D_TS-MS max (step i), 5
+C_WRIST_BASE = 37  # R0: the root link's axes in O at Θ_H-4 = Θ_H-5 = 0
+C_TIP_RANGES = 46  # Θ_F-11 lo, hi, Θ_F-12 lo, hi
+C_SIZE = 50
+
+
 class HandArrays(NamedTuple):
     """Numeric view of a hand for the kernels (root-link-frame geometry, SI units).
 
     Finger rows are in :data:`FINGER_ROLES` order (thumb, index, middle, ring); n is the
-    number of actuated joints, K = :data:`MAX_FLEX`.
+    number of actuated joints, K = :data:`MAX_FLEX`. The per-finger and thumb constants are
+    packed into three arrays (columns ``F_*``, ``I_*``, ``C_*``): numba passes this tuple to
+    every kernel call as one argument per array field, and with a field per constant those
+    copies cost a third of a configuration's solve. The properties below unpack them for
+    Python.
     """
 
     link_parent: IntArray  # (L,) parent link index, -1 for the root
@@ -62,31 +96,100 @@ class HandArrays(NamedTuple):
     scored: FloatArray  # (n,) 1 for the joints of the four grasping fingers (in Q_hand)
     solved: FloatArray  # (n,) 1 for the joints the solver sets (tested against their ranges)
     rest: FloatArray  # (n,) rest angles: where every joint the solver does not set stays
-    tip_link: IntArray  # (4,) link index of each fingertip
-    tip_centre: FloatArray  # (4, 3) sphere centre in the tip link
-    tip_radius: FloatArray  # (4,)
-    tip_frame: FloatArray  # (4, 3, 3) columns: pad normal, side, tip axis, in the tip link
-    tip_ranges: FloatArray  # (2, 2) ranges of Θ_F-11 and Θ_F-12
-    flex_count: IntArray  # (4,) flexion joints of each finger
-    flex_q: IntArray  # (4, K) their joint-vector indices, -1 past flex_count
-    flex_sign: FloatArray  # (4, K) URDF angle = sign · canonical flexion angle
-    flex_vec: FloatArray  # (4, K, 2) link k's (x, z) in the canonical frame, at zero flexion
-    flex_y0: FloatArray  # (4,) the tip centre's canonical y (off the flexion plane)
-    flex_origin: FloatArray  # (4, 3) first flexion joint; root frame (thumb: rotation frame)
-    flex_frame: FloatArray  # (4, 3, 3) canonical axes as columns, same frame as the origin
+    fingers: FloatArray  # (4, F_SIZE) per-finger geometry, columns F_*
+    finger_index: IntArray  # (4, I_SIZE) per-finger indices, columns I_*
     flex_table_d: FloatArray  # (4, TABLE_SIZE) equal-flexion distance, increasing
     flex_table_phi: FloatArray  # (4, TABLE_SIZE) matching flexion angle
-    flex_centre: FloatArray  # (4, 3) point the distance is measured from, canonical frame
     thumb_q: IntArray  # (2,) joint-vector index of the reference and the rotation joint
-    thumb_rot: FloatArray  # (3, 3) reference joint origin rotation in the root link
-    thumb_pos: FloatArray  # (3,) the reference point P_T-C in the root link
-    thumb_axis: FloatArray  # (3,) reference joint axis in its child frame
-    thumb_turn_rot: FloatArray  # (3, 3) rotation joint origin in the reference child frame
-    thumb_turn_pos: FloatArray  # (3,)
-    thumb_turn_axis: FloatArray  # (3,) rotation joint axis in its child frame
-    thumb_scan: FloatArray  # (2,) flexion interval scanned for thumb solutions
-    step_i: FloatArray  # (5,) D_TC-MS min/max, D_TC-TS min/max, D_TS-MS max
-    wrist_base: FloatArray  # (3, 3) R0: the root link's axes in O at Θ_H-4 = Θ_H-5 = 0
+    constants: FloatArray  # (C_SIZE,) thumb, step (i), wrist base and fingertip ranges, C_*
+
+    @property
+    def tip_link(self) -> IntArray:  # (4,)
+        return self.finger_index[:, I_TIP]
+
+    @property
+    def tip_centre(self) -> FloatArray:  # (4, 3)
+        return self.fingers[:, F_TIP_CENTRE : F_TIP_CENTRE + 3]
+
+    @property
+    def tip_radius(self) -> FloatArray:  # (4,)
+        return self.fingers[:, F_TIP_RADIUS]
+
+    @property
+    def tip_frame(self) -> FloatArray:  # (4, 3, 3) columns: pad normal, side, tip axis
+        return self.fingers[:, F_TIP_FRAME : F_TIP_FRAME + 9].reshape(4, 3, 3)
+
+    @property
+    def tip_ranges(self) -> FloatArray:  # (2, 2)
+        return self.constants[C_TIP_RANGES : C_TIP_RANGES + 4].reshape(2, 2)
+
+    @property
+    def flex_count(self) -> IntArray:  # (4,)
+        return self.finger_index[:, I_COUNT]
+
+    @property
+    def flex_q(self) -> IntArray:  # (4, K)
+        return self.finger_index[:, I_Q : I_Q + MAX_FLEX]
+
+    @property
+    def flex_sign(self) -> FloatArray:  # (4, K)
+        return self.fingers[:, F_SIGN : F_SIGN + MAX_FLEX]
+
+    @property
+    def flex_vec(self) -> FloatArray:  # (4, K, 2)
+        return self.fingers[:, F_VEC : F_VEC + 2 * MAX_FLEX].reshape(4, MAX_FLEX, 2)
+
+    @property
+    def flex_y0(self) -> FloatArray:  # (4,)
+        return self.fingers[:, F_Y0]
+
+    @property
+    def flex_origin(self) -> FloatArray:  # (4, 3)
+        return self.fingers[:, F_ORIGIN : F_ORIGIN + 3]
+
+    @property
+    def flex_frame(self) -> FloatArray:  # (4, 3, 3) canonical axes as columns
+        return self.fingers[:, F_FRAME : F_FRAME + 9].reshape(4, 3, 3)
+
+    @property
+    def flex_centre(self) -> FloatArray:  # (4, 3)
+        return self.fingers[:, F_CENTRE : F_CENTRE + 3]
+
+    @property
+    def thumb_rot(self) -> FloatArray:  # (3, 3)
+        return self.constants[C_THUMB_ROT : C_THUMB_ROT + 9].reshape(3, 3)
+
+    @property
+    def thumb_pos(self) -> FloatArray:  # (3,)
+        return self.constants[C_THUMB_POS : C_THUMB_POS + 3]
+
+    @property
+    def thumb_axis(self) -> FloatArray:  # (3,)
+        return self.constants[C_THUMB_AXIS : C_THUMB_AXIS + 3]
+
+    @property
+    def thumb_turn_rot(self) -> FloatArray:  # (3, 3)
+        return self.constants[C_TURN_ROT : C_TURN_ROT + 9].reshape(3, 3)
+
+    @property
+    def thumb_turn_pos(self) -> FloatArray:  # (3,)
+        return self.constants[C_TURN_POS : C_TURN_POS + 3]
+
+    @property
+    def thumb_turn_axis(self) -> FloatArray:  # (3,)
+        return self.constants[C_TURN_AXIS : C_TURN_AXIS + 3]
+
+    @property
+    def thumb_scan(self) -> FloatArray:  # (2,)
+        return self.constants[C_SCAN : C_SCAN + 2]
+
+    @property
+    def step_i(self) -> FloatArray:  # (5,)
+        return self.constants[C_STEP_I : C_STEP_I + 5]
+
+    @property
+    def wrist_base(self) -> FloatArray:  # (3, 3)
+        return self.constants[C_WRIST_BASE : C_WRIST_BASE + 9].reshape(3, 3)
 
 
 def _matrix(rpy: tuple[float, float, float]) -> FloatArray:
@@ -405,6 +508,38 @@ def hand_arrays(model: HandModel) -> HandArrays:
     thumb_hi = max(b[1] for b in thumb_bounds)
     turn_in_ref = np.linalg.inv(ref_pose) @ turn_pose  # at the rotation joint's zero angle
     wrist_base = _wrist_base(model)
+    fingers = np.zeros((4, F_SIZE))
+    fingers[:, F_TIP_CENTRE : F_TIP_CENTRE + 3] = tip_centre
+    fingers[:, F_TIP_RADIUS] = tip_radius
+    fingers[:, F_TIP_FRAME : F_TIP_FRAME + 9] = tip_frame.reshape(4, 9)
+    fingers[:, F_SIGN : F_SIGN + MAX_FLEX] = flex_sign
+    fingers[:, F_VEC : F_VEC + 2 * MAX_FLEX] = flex_vec.reshape(4, 2 * MAX_FLEX)
+    fingers[:, F_Y0] = flex_y0
+    fingers[:, F_ORIGIN : F_ORIGIN + 3] = flex_origin
+    fingers[:, F_FRAME : F_FRAME + 9] = flex_frame.reshape(4, 9)
+    fingers[:, F_CENTRE : F_CENTRE + 3] = centres
+    finger_index = np.full((4, I_SIZE), -1, dtype=np.int64)
+    finger_index[:, I_TIP] = tip_link
+    finger_index[:, I_COUNT] = flex_count
+    finger_index[:, I_Q : I_Q + MAX_FLEX] = flex_q
+    constants = np.zeros(C_SIZE)
+    # the reference joint's origin frame: undo the joint's own rest turn
+    thumb_rot = (
+        ref_pose[:3, :3] @ Rotation.from_rotvec(_unit(ref.axis) * -zero_flex[ref.name]).as_matrix()
+    )
+    turn_rot = (
+        turn_in_ref[:3, :3]
+        @ Rotation.from_rotvec(_unit(turn.axis) * -zero_flex[turn.name]).as_matrix()
+    )
+    constants[C_THUMB_ROT : C_THUMB_ROT + 9] = thumb_rot.ravel()
+    constants[C_THUMB_POS : C_THUMB_POS + 3] = tc_root
+    constants[C_THUMB_AXIS : C_THUMB_AXIS + 3] = _unit(ref.axis)
+    constants[C_TURN_ROT : C_TURN_ROT + 9] = turn_rot.ravel()
+    constants[C_TURN_POS : C_TURN_POS + 3] = turn_in_ref[:3, 3]
+    constants[C_TURN_AXIS : C_TURN_AXIS + 3] = _unit(turn.axis)
+    constants[C_SCAN : C_SCAN + 2] = [thumb_lo - RANGE_MARGIN, thumb_hi + RANGE_MARGIN]
+    constants[C_WRIST_BASE : C_WRIST_BASE + 9] = wrist_base.ravel()
+    constants[C_TIP_RANGES : C_TIP_RANGES + 4] = np.ravel(model.tip_ranges)
     arrays = HandArrays(
         link_parent=link_parent,
         link_rot=link_rot,
@@ -419,37 +554,15 @@ def hand_arrays(model: HandModel) -> HandArrays:
         scored=scored,
         solved=solved,
         rest=rest,
-        tip_link=tip_link,
-        tip_centre=tip_centre,
-        tip_radius=tip_radius,
-        tip_frame=tip_frame,
-        tip_ranges=np.array(model.tip_ranges, dtype=float),
-        flex_count=flex_count,
-        flex_q=flex_q,
-        flex_sign=flex_sign,
-        flex_vec=flex_vec,
-        flex_y0=flex_y0,
-        flex_origin=flex_origin,
-        flex_frame=flex_frame,
+        fingers=fingers,
+        finger_index=finger_index,
         flex_table_d=table_d,
         flex_table_phi=table_phi,
-        flex_centre=centres,
         thumb_q=np.array([qindex[thumb.joints[0]], qindex[thumb.joints[1]]], dtype=np.int64),
-        thumb_rot=ref_pose[:3, :3]
-        @ Rotation.from_rotvec(
-            _unit(ref.axis) * -zero_flex[ref.name]
-        ).as_matrix(),  # the origin frame: undo the reference joint's own rest turn
-        thumb_pos=tc_root,
-        thumb_axis=_unit(ref.axis),
-        thumb_turn_rot=turn_in_ref[:3, :3]
-        @ Rotation.from_rotvec(_unit(turn.axis) * -zero_flex[turn.name]).as_matrix(),
-        thumb_turn_pos=turn_in_ref[:3, 3],
-        thumb_turn_axis=_unit(turn.axis),
-        thumb_scan=np.array([thumb_lo - RANGE_MARGIN, thumb_hi + RANGE_MARGIN]),
-        step_i=np.zeros(5),
-        wrist_base=wrist_base,
+        constants=constants,
     )
-    return arrays._replace(step_i=_step_i_distances(arrays))
+    constants[C_STEP_I : C_STEP_I + 5] = _step_i_distances(arrays)
+    return arrays
 
 
 def _wrist_base(model: HandModel) -> FloatArray:
@@ -508,7 +621,9 @@ def with_limit_margin(arrays: HandArrays, margin: float) -> HandArrays:
     tip_ranges = arrays.tip_ranges + np.array([margin, -margin])
     if (limits[:, 0] >= limits[:, 1]).any() or (tip_ranges[:, 0] >= tip_ranges[:, 1]).any():
         raise ValueError(f"limit margin {margin} rad leaves an empty range")
-    return arrays._replace(limits=limits, tip_ranges=tip_ranges)
+    constants = arrays.constants.copy()
+    constants[C_TIP_RANGES : C_TIP_RANGES + 4] = tip_ranges.ravel()
+    return arrays._replace(limits=limits, constants=constants)
 
 
 @lru_cache(maxsize=32)
