@@ -55,8 +55,8 @@ def pose_of(request: GraspRequest) -> Pose | None:
 
 
 def table_query(state: Any, request: GraspRequest) -> GraspAnswer | Deferred:
-    """One object by the table, on the event loop: one compiled call (median 7 µs) and, where
-    its row is not valid (3.5% of sizes), the short climb (median 0.3 ms, at most 1 ms;
+    """One object by the table, on the event loop: one compiled call (median 6.4 µs) and, where
+    its row is not valid (3.8% of sizes), the short climb (median 0.3 ms, at most 1 ms;
     ``bench/bench_table_query.py``): in ``bench/bench_http.py`` a hop to a worker thread for
     the climb cost more server time than the climb. Where the climb misses too, the
     :class:`Deferred` query for :func:`finish_search`, off the loop.

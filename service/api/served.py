@@ -19,9 +19,7 @@ import threading
 from dataclasses import dataclass
 from datetime import datetime
 from functools import lru_cache
-from typing import Any
 
-import numpy as np
 from sqlalchemy.orm import Session
 
 from service.core.hand_model import HandModel, available_hands, load_hand
@@ -161,11 +159,6 @@ def hand_context(name: str) -> HandContext:
     return context_for_model(load_hand(name))
 
 
-def shipped_hands() -> frozenset[str]:
-    """Names of the hands shipped with the service (every store has them)."""
-    return frozenset(available_hands())
-
-
 Lookup = Location  # where one size falls (the core's type)
 
 
@@ -178,8 +171,6 @@ class ServedTable:
     quality: QualityParams
     grid_height: tuple[float, float]
     grid_width: tuple[float, float]
-    # Per grid width, the feasible heights' span: what an ungraspable answer quotes.
-    spans: tuple[np.ndarray, list[tuple[float, float] | None]]
 
     @property
     def version(self) -> int:
@@ -199,30 +190,4 @@ class ServedTable:
             quality=QualityParams.from_dict(table.quality),
             grid_height=(float(grid["height"][0]), float(grid["height"][1])),
             grid_width=(float(grid["width"][0]), float(grid["width"][1])),
-            spans=_height_spans(table),
         )
-
-    def height_span(self, w: float) -> tuple[float, float] | None:
-        """The feasible grid heights at the grid width nearest ``w`` (for messages), or None."""
-        widths, spans = self.spans
-        if not spans:
-            return None
-        return spans[int(np.argmin(np.abs(widths - w)))]
-
-
-def _height_spans(table: GraspTable) -> tuple[np.ndarray, list[tuple[float, float] | None]]:
-    """Per grid width, the lowest and highest feasible grid height (None: none is)."""
-    domain: dict[str, Any] = table.domain
-    try:
-        widths = np.asarray(domain["widths"], dtype=float)
-        heights = np.asarray(domain["heights"], dtype=float)
-        spans: list[tuple[float, float] | None] = []
-        for runs in domain["runs"]:
-            if not runs:
-                spans.append(None)
-                continue
-            last = int(runs[-1][0]) + int(runs[-1][1]) - 1
-            spans.append((float(heights[int(runs[0][0])]), float(heights[last])))
-    except (KeyError, TypeError, ValueError, IndexError):
-        return np.empty(0), []
-    return widths, spans

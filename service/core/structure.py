@@ -632,8 +632,14 @@ def _arrays_for_json(text: str) -> HandArrays:
 
 
 def arrays_for_model(model: HandModel) -> HandArrays:
-    """Cached kernels' view of a hand model (keyed by its JSON document)."""
-    return _arrays_for_json(model.to_json())
+    """Cached kernels' view of a hand model: on the model object itself (its JSON document,
+    the key for equal models, costs 2 ms to write: too much for every optimal search), and
+    by that document for another object of the same model."""
+    cached: HandArrays | None = model.__dict__.get("_kernel_arrays")
+    if cached is None:
+        cached = _arrays_for_json(model.to_json())
+        object.__setattr__(model, "_kernel_arrays", cached)  # not a field: eq and JSON ignore it
+    return cached
 
 
 @lru_cache(maxsize=8)
