@@ -79,7 +79,7 @@ RUN /opt/venv/bin/pip install --no-cache-dir --no-deps --no-index /tmp/wheels/*.
     && rm -rf /tmp/wheels \
     && /opt/venv/bin/python -m offline build --database-url sqlite:////tmp/warm.db \
         --resolution 0.01 --height-max 0.03 --width-min 0.04 --width-max 0.06 --workers 1 \
-        --off-grid-samples 5 > /dev/null \
+        --off-grid-samples 5 --physics-samples 0 > /dev/null \
     && rm -f /tmp/warm.db* \
     && chown -R 10001:10001 /opt/numba-cache
 

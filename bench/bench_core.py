@@ -60,7 +60,7 @@ def table_path(optimal_s: float) -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         url = f"sqlite:///{tmp}/grasp.db"
-        version, _ = run_build(BuildParams(), url)  # the default, paper's 1 mm grid
+        version, _ = run_build(BuildParams(physics_samples=0), url)  # the 1 mm grid; no MuJoCo
         factory = db.make_session_factory(db.make_engine(url))
         with factory.begin() as s:
             table = GraspTable.from_store(

@@ -86,7 +86,7 @@ def build_table(url: str, resolution: float) -> int:
     from offline.grid import GridSpec
 
     grid = GridSpec.with_resolution(resolution)
-    version, summary = run_build(BuildParams(grid=grid), url)
+    version, summary = run_build(BuildParams(grid=grid, physics_samples=0), url)
     n = len(grid.heights) * len(grid.widths)
     regions, seconds = summary["stats"]["n_regions"], summary["timings"]["total_s"]
     print(f"table set {version}: {n} samples, {regions} regions, built in {seconds:.1f} s")

@@ -21,6 +21,8 @@ from sqlalchemy.orm import Session, sessionmaker
 from offline.grid import GridSpec
 from offline.heartbeat import BuildCancelled, Heartbeat
 from offline.partition import PartitionResult, partition
+from offline.physics import PhysicsParams
+from offline.physics_build import check_table_physics
 from offline.progress import ProgressLog
 from offline.sweep import SweepResult, sweep
 from offline.validate import grid_stats, off_grid_stats
@@ -40,6 +42,20 @@ __all__ = ["BuildCancelled", "BuildParams", "BuildRejected", "run_build"]
 
 class BuildRejected(Exception):
     """The table set failed validation, so it is not published."""
+
+
+def check_physics(physics: dict[str, Any] | None, min_held: float) -> None:
+    """The physics gate: enough of the checked grasps held in all six directions."""
+    if physics is None or physics["n"] == 0:
+        return  # nothing to check (physics_samples 0): said in the summary, not a failure
+    if physics["ok_fraction"] < min_held:
+        first = physics["failures"][0] if physics["failures"] else {}
+        raise BuildRejected(
+            f"{physics['ok']} of {physics['n']} checked grasps held in all six directions and "
+            f"passed the static checks ({100 * physics['ok_fraction']:.1f}% < "
+            f"{100 * min_held:.1f}%); the first failure: {first.get('reason')} at height "
+            f"{first.get('height')} m, width {first.get('width')} m"
+        )
 
 
 def check_publishable(stats: dict[str, Any], threshold: float) -> None:
@@ -70,6 +86,9 @@ class BuildParams:
     limit_margin: float = 0.0  # rad: the search keeps this far inside every range (offline/sweep)
     workers: int | None = None
     off_grid_samples: int = 200
+    physics: PhysicsParams = field(default_factory=PhysicsParams)
+    physics_samples: int = 400  # grasps checked in MuJoCo, at least one per region
+    min_held_fraction: float = 0.9  # the publish gate: checked grasps held in all 6 directions
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -84,6 +103,9 @@ class BuildParams:
             "limit_margin": self.limit_margin,
             "workers": self.workers,
             "off_grid_samples": self.off_grid_samples,
+            "physics": self.physics.as_dict(),
+            "physics_samples": self.physics_samples,
+            "min_held_fraction": self.min_held_fraction,
         }
 
 
@@ -279,11 +301,33 @@ def _build_and_publish(
     stats["q_ratio_off_grid"] = off_grid_stats(table, params.quality, params.off_grid_samples)
     timings["validate_s"] = time.perf_counter() - t2
     t3 = time.perf_counter()
-    beat(0.9, "writing the table set")
+    beat(0.86, "writing the table set")
     with factory.begin() as session:
         repository.insert_samples(session, version, sample_columns(sw, part))
         repository.insert_regions(session, version, regions)
     timings["write_s"] = time.perf_counter() - t3
+    # The accuracy gate before the physics (a set that fails it keeps its samples, to see why):
+    # the physics checks the table's answers, which need sound surfaces.
+    check_publishable(stats, params.threshold)
+    t_physics = time.perf_counter()
+    beat(0.87, "checking grasps in MuJoCo")
+    checks, physics = check_table_physics(
+        table,
+        sw.valid,
+        part.region_of,
+        params.grid,
+        params.physics,
+        params.physics_samples,
+        workers=params.workers,
+        progress=lambda fraction: beat(0.87 + 0.12 * fraction, "checking grasps in MuJoCo",
+                                       milestone=False),
+    )  # fmt: skip
+    if physics is not None:
+        stats["physics_held_fraction"] = physics["held_fraction"]
+        stats["physics_ok_fraction"] = physics["ok_fraction"]
+    with factory.begin() as session:
+        repository.insert_physics_checks(session, version, checks, physics)
+    timings["physics_s"] = time.perf_counter() - t_physics
     timings["total_s"] = time.perf_counter() - t0
     beat(0.99, "publishing")
     description = {
@@ -291,7 +335,7 @@ def _build_and_publish(
         "threshold": params.threshold,
         "ceiling": "domain.part3_ceiling",
     }
-    check_publishable(stats, params.threshold)
+    check_physics(physics, params.min_held_fraction)
     done = f"published table set {version}" + ("" if activate else " (not activated)")
     beat.stop()  # the job ends below; a cancel from now on is refused by end_job, not signalled
     # Ready, pointer flip and job end in one transaction. The job ends first, and only if it
@@ -315,8 +359,14 @@ def summary_text(summary: dict[str, Any]) -> str:
         f"{stats['q_ratio_grid'].get('n', 0)} feasible samples, {stats['n_regions']} regions, "
         f"max fit error {stats['max_fit_error']:.2g} m, "
         f"off-grid median Q ratio {off_grid.get('median', float('nan')):.3f}, "
+        f"held in MuJoCo {_held_text(stats)}, "
         f"{summary['timings']['total_s']:.1f} s"
     )
+
+
+def _held_text(stats: dict[str, Any]) -> str:
+    fraction = stats.get("physics_held_fraction")
+    return "not checked" if fraction is None else f"{100 * fraction:.1f}%"
 
 
 def region_fit(row: dict[str, Any]) -> RegionFit:

@@ -39,6 +39,7 @@ def _build(args: argparse.Namespace) -> int:
             log.error("build refused", extra={"reason": str(exc), "hand": args.hand})
             return 2
     from offline.build import BuildCancelled, BuildParams, BuildRejected, run_build
+    from offline.physics import PhysicsParams
 
     grid = GridSpec(
         args.height_min,
@@ -58,6 +59,9 @@ def _build(args: argparse.Namespace) -> int:
         limit_margin=args.limit_margin,
         workers=args.workers,
         off_grid_samples=args.off_grid_samples,
+        physics=PhysicsParams(friction=args.friction, mass=args.object_mass),
+        physics_samples=args.physics_samples,
+        min_held_fraction=args.min_held,
     )
     try:
         _version, summary = run_build(params, _url(args), args.job_id, activate=args.activate)
@@ -153,6 +157,20 @@ def add_table_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore
     build.add_argument("--tip-decay", type=float, default=QualityParams.tip_decay)
     build.add_argument("--height-decay", type=float, default=QualityParams.height_decay)
     build.add_argument("--off-grid-samples", type=int, default=200)
+    build.add_argument(
+        "--physics-samples",
+        type=int,
+        default=400,
+        help="grasps checked in MuJoCo, spread over the regions, at least one each (0: none)",
+    )
+    build.add_argument(
+        "--min-held",
+        type=float,
+        default=0.9,
+        help="publish only if this fraction of the checked grasps held in all 6 directions",
+    )
+    build.add_argument("--friction", type=float, default=1.0, help="MuJoCo check: box friction")
+    build.add_argument("--object-mass", type=float, default=0.1, help="MuJoCo check: box, kg")
     build.add_argument("--job-id", help="an existing queued job row to report into")
     build.add_argument(
         "--json", action="store_true", help="print the summary as one JSON line on stdout"

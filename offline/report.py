@@ -29,6 +29,34 @@ def _image(ax, grid: np.ndarray, heights, widths, title: str, label: str) -> Non
     plt.colorbar(im, ax=ax, label=label)
 
 
+def _physics_map(
+    path: Path,
+    feasible: np.ndarray,
+    checks: list[tuple[int, int, bool]],
+    heights: np.ndarray,
+    widths: np.ndarray,
+    physics: dict[str, Any],
+) -> None:
+    """Held / not held over [height, width]: each checked grasp a dot on the feasible domain."""
+    fig, ax = plt.subplots(figsize=(6.5, 5))
+    extent = (widths[0] * 1e3, widths[-1] * 1e3, heights[0] * 1e3, heights[-1] * 1e3)
+    ax.imshow(feasible, origin="lower", extent=extent, aspect="auto", cmap="Greys", alpha=0.25)
+    for held, colour, label in ((True, "tab:green", "held"), (False, "tab:red", "not held")):
+        pts = [(widths[j] * 1e3, heights[i] * 1e3) for i, j, h in checks if h == held]
+        if pts:
+            x, y = zip(*pts, strict=True)
+            ax.scatter(x, y, s=9, c=colour, label=f"{label} ({len(pts)})")
+    ax.set_xlabel("width (mm)")
+    ax.set_ylabel("height (mm)")
+    fraction = physics.get("held_fraction")
+    share = "" if fraction is None else f": {100 * fraction:.1f}% held in all 6 directions"
+    ax.set_title(f"MuJoCo checks{share}")
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
 REACH_WIDTHS = (0.03, 0.05, 0.08, 0.1)  # m: widths whose tallest feasible height is quoted
 
 
@@ -63,6 +91,7 @@ def write_report(url: str, version: int, out: str) -> list[Path]:
             )
         cols = repository.load_sample_columns(session, version)
         regions = repository.load_regions(session, version)
+        checks = [(c.i, c.j, c.held) for c in repository.load_physics_checks(session, version)]
         heights = np.asarray(ts.grid_heights)
         widths = np.asarray(ts.grid_widths)
         summary = {
@@ -75,6 +104,7 @@ def write_report(url: str, version: int, out: str) -> list[Path]:
             "n_regions": ts.n_regions,
             "stats": ts.stats,
             "timings": ts.timings,
+            "physics": ts.physics,
             "regions": [
                 {
                     "index": r.index,
@@ -136,6 +166,10 @@ def write_report(url: str, version: int, out: str) -> list[Path]:
     files.append(folder / "fig9_quality.png")
     fig.savefig(files[-1], dpi=90)
     plt.close(fig)
+
+    if checks:
+        files.append(folder / "physics_held.png")
+        _physics_map(files[-1], feasible, checks, heights, widths, ts.physics or {})
 
     files.append(folder / "summary.json")
     files[-1].write_text(json.dumps(summary, indent=2, default=str))

@@ -14,7 +14,7 @@ from pydantic import ValidationError
 
 from service.api.body import parse_json_body
 from service.api.errors import ApiError, ErrorBody, item_error
-from service.api.query import pose_of, refused, resolve_hand
+from service.api.query import execution_of, pose_of, refused, resolve_hand
 from service.api.schemas import BATCH_RESULTS, BatchResult, GraspBatchRequest, GraspRequest
 from service.api.served import ServedTable
 from service.core.grasp import Refusal, table_grasps
@@ -44,6 +44,7 @@ def grasp_table_batch(
         [r.width for r in requests],
         [pose_of(r) for r in requests],
         threads=threads,
+        executions=[execution_of(r, served.table.model) for r in requests],
     )
     out = []
     for index, result in zip(indices, results, strict=True):

@@ -40,6 +40,14 @@ REQUESTS: dict[str, dict[str, Any]] = {
             "summary": "By the full search (two searches of ~5 ms)",
             "value": {"height": 0.05, "width": 0.06, "method": "optimal"},
         },
+        "execution": {
+            "summary": "A harder squeeze for a stiffer controller, more pre-grasp clearance",
+            "value": {
+                "height": 0.05,
+                "width": 0.06,
+                "execution": {"clearance": 0.02, "force": 2.0, "stiffness": 5.0},
+            },
+        },
     },
     "GraspBatchRequest": {
         "three": {

@@ -49,6 +49,8 @@ _OPTIONS = {
     "width_max": "--width-max",
     "threshold": "--threshold",
     "workers": "--workers",
+    "physics_samples": "--physics-samples",
+    "min_held_fraction": "--min-held",
 }
 
 

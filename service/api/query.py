@@ -9,6 +9,7 @@ search) is a separate function, for the routes to run off the event loop; batche
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 from service.api.errors import ApiError
@@ -23,7 +24,7 @@ from service.core.grasp import (
     optimal_grasp,
     table_grasp,
 )
-from service.core.hand_model import HandModel
+from service.core.hand_model import Execution, HandModel
 from service.core.quality import QualityParams
 
 
@@ -49,6 +50,14 @@ def answered(result: GraspAnswer | Refusal) -> GraspAnswer:
     return result
 
 
+def execution_of(request: GraspRequest, model: HandModel) -> Execution | None:
+    """The request's execution parameters over the hand's defaults (None: the defaults)."""
+    asked = request.execution
+    if asked is None:
+        return None
+    return replace(model.execution, **asked.model_dump(exclude_none=True))
+
+
 def pose_of(request: GraspRequest) -> Pose | None:
     pose = request.object_pose
     return None if pose is None else Pose.from_position_quaternion(pose.position, pose.orientation)
@@ -69,9 +78,11 @@ def table_query(state: Any, request: GraspRequest) -> GraspAnswer | Deferred:
     served = state.served(hand)
     if served is None:
         raise state.no_table(hand)
+    table = served.table
     result = table_grasp(
-        served.table, request.height, request.width, pose=pose_of(request), full_search=False
-    )
+        table, request.height, request.width, pose=pose_of(request), full_search=False,
+        execution=execution_of(request, table.model),
+    )  # fmt: skip
     return result if isinstance(result, Deferred) else answered(result)
 
 
@@ -87,15 +98,17 @@ def grasp_optimal(
     w: float,
     pose: Pose | None,
     quality: QualityParams,
+    execution: Execution | None = None,
 ) -> GraspAnswer:
     """One object by the full search (~5 ms, ``bench/bench_core.py``); run it off the loop."""
     table = None if served is None else served.table
-    return answered(optimal_grasp(model, table, h, w, quality, pose=pose))
+    return answered(optimal_grasp(model, table, h, w, quality, pose=pose, execution=execution))
 
 
 __all__ = [
     "MAX_OPTIMAL_SIZE",
     "answered",
+    "execution_of",
     "grasp_optimal",
     "hand_context",
     "pose_of",

@@ -55,6 +55,26 @@ class ObjectPose(_Inbound):
         return [c / norm for c in q]
 
 
+Clearance = Annotated[float, Field(strict=True, gt=0, le=0.1, allow_inf_nan=False)]
+Force = Annotated[float, Field(strict=True, gt=0, le=100, allow_inf_nan=False)]
+Stiffness = Annotated[float, Field(strict=True, gt=0, le=1000, allow_inf_nan=False)]
+
+
+class ExecutionOptions(_Inbound):
+    """How to execute the grasp; each absent field takes the hand's default
+    (``GET /hands/{name}``: ``execution``)."""
+
+    clearance: Clearance | None = Field(
+        None, description="m between each pre-grasp fingertip and its face, ≤ 0.1"
+    )
+    force: Force | None = Field(
+        None, description="N each finger presses with (the thumb: their sum), ≤ 100"
+    )
+    stiffness: Stiffness | None = Field(
+        None, description="N·m/rad of the hand's joint position control, ≤ 1000"
+    )
+
+
 class GraspRequest(_Inbound):
     height: PositiveLength
     width: PositiveLength
@@ -66,6 +86,9 @@ class GraspRequest(_Inbound):
     )
     object_pose: ObjectPose | None = Field(
         None, description="if given, the wrist pose is returned in the same world frame"
+    )
+    execution: ExecutionOptions | None = Field(
+        None, description="pre-grasp clearance, squeeze force and joint stiffness"
     )
 
 
@@ -165,6 +188,12 @@ class BoxOut(BaseModel):
     rpy: list[float]
 
 
+class ExecutionDefaults(BaseModel):
+    clearance: float = Field(description="m between each pre-grasp fingertip and its face")
+    force: float = Field(description="N each finger presses with in the squeeze")
+    stiffness: float = Field(description="N·m/rad of the joint position control")
+
+
 class HandDetail(BaseModel):
     name: str
     root_link: str = Field(description="the URDF link the answers' wrist pose is the pose of")
@@ -179,6 +208,7 @@ class HandDetail(BaseModel):
     )
     palm_normal: list[float] = Field(description="out of the palm, in the root link's frame")
     finger_direction: list[float] = Field(description="in the root link's frame")
+    execution: ExecutionDefaults = Field(description="defaults of a request's execution")
     source: dict[str, str]
     shipped: bool = Field(description="shipped with the service; false: imported")
     active_table_version: int | None = Field(description="the table set served; null: none")
@@ -208,6 +238,10 @@ class TableSetDetail(TableSetSummary):
     timings: dict[str, Any] | None
     domain: dict[str, Any] | None
     partition: dict[str, Any] | None
+    physics: dict[str, Any] | None = Field(
+        description="the build's MuJoCo checks: held fractions overall, per gravity direction "
+        "and per region, the first failures with reasons, the parameters; null: not checked"
+    )
     error: str | None
 
 
@@ -267,6 +301,14 @@ class RebuildRequest(_Inbound):
     width_max: PositiveLength | None = None
     threshold: PositiveLength | None = Field(default=None, description="fit error threshold, m")
     workers: Annotated[int, Field(strict=True, ge=1, le=256)] | None = None
+    physics_samples: Annotated[int, Field(strict=True, ge=0, le=100_000)] | None = Field(
+        default=None,
+        description="grasps checked in MuJoCo, at least one per region (0: none; default 400)",
+    )
+    min_held_fraction: Annotated[float, Field(strict=True, ge=0, le=1)] | None = Field(
+        default=None,
+        description="publish only if this fraction of them held in all 6 directions (0.9)",
+    )
     activate: Annotated[bool, Field(strict=True)] = Field(
         default=True,
         description="serve the set once published; false: publish it ready, keep the active one",

@@ -113,7 +113,7 @@ class TableCache:
             # Answers are solved with the stored model: a set fitted for another is refused.
             repository.check_hand_model(table_set, entry.model.to_json())
             regions = repository.load_regions(session, version)
-            table = GraspTable.from_store(table_set, regions)
+            table = GraspTable.from_store(table_set, regions, entry.model.execution)
             return ServedTable.from_table(table, entry.context)
         except HandModelMismatch as exc:
             log.warning(

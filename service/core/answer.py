@@ -19,7 +19,8 @@ from pydantic import ConfigDict, Field, TypeAdapter, with_config
 from typing_extensions import TypedDict
 
 from service.core import ik
-from service.core.hand_model import HandModel
+from service.core.hand_model import Execution, HandModel
+from service.core.postures import Postures, many_postures
 from service.core.solver import STATUS_TEXT, Configurations
 
 Matrix3 = tuple[float, float, float, float, float, float, float, float, float]  # row-major
@@ -85,6 +86,62 @@ class Quality(TypedDict):
     height: float
 
 
+class PostureSet(TypedDict):
+    """The three postures of an executable grasp, each over the hand's actuated joints."""
+
+    pregrasp: Annotated[
+        JointState,
+        Field(description="open: each grasping finger's flexion turned back until its "
+              "fingertip is the clearance off its face and the finger clear of the object"),
+    ]  # fmt: skip
+    grasp: Annotated[JointState, Field(description="the contact posture (= joints)")]
+    squeeze: Annotated[
+        JointState,
+        Field(description="the posture to command: grasp + Jᵀf/k per finger, so that a "
+              "position-controlled hand presses with the force at each fingertip"),
+    ]  # fmt: skip
+
+
+class Approach(TypedDict):
+    """As ``moveit_msgs/Grasp.pre_grasp_approach``: move the wrist from ``pregrasp_wrist``
+    along ``direction`` by ``desired_distance`` (at least ``min_distance``) to the grasp."""
+
+    direction: Annotated[Vector3, Field(description="unit vector, the answer's frame")]
+    desired_distance: Annotated[
+        float, Field(description="m: from where the whole hand is the clearance above the top")
+    ]
+    min_distance: Annotated[
+        float, Field(description="m: from where the hand's lowest point is at the top")
+    ]
+    pregrasp_wrist: Wrist
+
+
+class ExecutionUsed(TypedDict):
+    """The execution parameters this answer was made with (the request's or the hand's)."""
+
+    clearance: Annotated[float, Field(description="m, asked of the pre-grasp")]
+    force: Annotated[float, Field(description="N per finger; the thumb opposes their sum")]
+    stiffness: Annotated[float, Field(description="N·m/rad of the joint position control")]
+    pregrasp_clearance: Annotated[
+        float, Field(description="m reached (less than asked where a joint limit stops it)")
+    ]
+    squeeze_clamped: Annotated[
+        bool, Field(description="a squeeze joint was held at its limit: less force there")
+    ]
+
+
+class PhysicsSummary(TypedDict):
+    """How the build's sampled grasps of the answer's region held in MuJoCo."""
+
+    held_fraction: Annotated[
+        float, Field(description="sampled grasps held in all six directions, 0 to 1")
+    ]
+    directions: Annotated[
+        dict[str, float], Field(description="per gravity direction (+x ... -z of O)")
+    ]
+    samples: int
+
+
 @with_config(ConfigDict(ser_json_inf_nan="null"))  # JSON has no NaN; an unsolved row has some
 class GraspAnswer(TypedDict):
     hand: str
@@ -100,6 +157,13 @@ class GraspAnswer(TypedDict):
     wrist: Wrist
     reference_point: Annotated[Vector3, Field(description="P_T-C, in the wrist's frame")]
     joints: JointState
+    postures: PostureSet
+    approach: Approach
+    execution: ExecutionUsed
+    physics: Annotated[
+        PhysicsSummary | None,
+        Field(description="null: the table set's region was not checked (or method optimal)"),
+    ]
     virtual_joints: VirtualJoints
     contacts: Contacts
     quality: Quality
@@ -142,6 +206,15 @@ class Pose:
             r[0] * x + r[1] * y + r[2] * z + self.pos[0],
             r[3] * x + r[4] * y + r[5] * z + self.pos[1],
             r[6] * x + r[7] * y + r[8] * z + self.pos[2],
+        ]
+
+    def rotate_vector(self, v: Sequence[float]) -> list[float]:
+        r = self.rot
+        x, y, z = v
+        return [
+            r[0] * x + r[1] * y + r[2] * z,
+            r[3] * x + r[4] * y + r[5] * z,
+            r[6] * x + r[7] * y + r[8] * z,
         ]
 
     def rotate(self, m: Sequence[float]) -> list[float]:
@@ -197,11 +270,16 @@ def answer_from_row(
     table_version: int | None = None,
     region: int | None = None,
     world_from_object: Pose | None = None,
+    postures: Postures,
+    execution: Execution,
+    physics: PhysicsSummary | None = None,
 ) -> GraspAnswer:
-    """The answer for one solver row (``ik.row_size(joints)`` floats); positions in O, or in
-    the world frame when ``world_from_object`` is given."""
+    """The answer for one solver row (``ik.row_size(joints)`` floats) and its postures;
+    positions in O, or in the world frame when ``world_from_object`` is given."""
     rot = row[ik.WROT : ik.WROT + 9]
     pos = list(row[ik.WPOS : ik.WPOS + 3])
+    pre_pos = postures.pregrasp_wrist_position
+    direction = postures.approach
     ref = list(row[ik.REF : ik.REF + 3])
     tips = [list(row[ik.TIPS + 3 * f : ik.TIPS + 3 * f + 3]) for f in range(4)]
     contacts = [list(row[ik.CONT + 3 * f : ik.CONT + 3 * f + 3]) for f in range(4)]
@@ -212,9 +290,12 @@ def answer_from_row(
         ref = world_from_object.apply(ref)
         tips = [world_from_object.apply(p) for p in tips]
         contacts = [world_from_object.apply(p) for p in contacts]
+        pre_pos = world_from_object.apply(pre_pos)
+        direction = world_from_object.rotate_vector(direction)
         frame = "world"
     ta = row[ik.TANG : ik.TANG + 8]
     status = int(row[ik.STATUS])
+    orientation = quaternion_from_matrix(rot)
     return {
         "hand": hand,
         "table_version": table_version,
@@ -222,14 +303,33 @@ def answer_from_row(
         "method": method,
         "height": height,
         "width": width,
-        "wrist": {
-            "position": pos,
-            "orientation": quaternion_from_matrix(rot),
-            "frame": frame,
-            "link": root_link,
-        },
+        "wrist": {"position": pos, "orientation": orientation, "frame": frame, "link": root_link},
         "reference_point": ref,
-        "joints": {"name": joint_names, "position": list(row[ik.Q0 : ik.Q0 + len(joint_names)])},
+        "joints": {"name": joint_names, "position": postures.grasp},
+        "postures": {
+            "pregrasp": {"name": joint_names, "position": postures.pregrasp},
+            "grasp": {"name": joint_names, "position": postures.grasp},
+            "squeeze": {"name": joint_names, "position": postures.squeeze},
+        },
+        "approach": {
+            "direction": direction,
+            "desired_distance": postures.desired_distance,
+            "min_distance": postures.min_distance,
+            "pregrasp_wrist": {
+                "position": pre_pos,
+                "orientation": orientation,
+                "frame": frame,
+                "link": root_link,
+            },
+        },
+        "execution": {
+            "clearance": execution.clearance,
+            "force": execution.force,
+            "stiffness": execution.stiffness,
+            "pregrasp_clearance": postures.clearance,
+            "squeeze_clamped": postures.squeeze_clamped,
+        },
+        "physics": physics,
         "virtual_joints": {
             "wrist": {
                 "theta_h4": row[ik.WANG],
@@ -271,8 +371,10 @@ def grasp_answers(
     regions: Sequence[int | None] | None = None,
     world_from_object: Pose | None = None,
 ) -> list[GraspAnswer]:
-    """:func:`answer_from_row` for every configuration of a batch."""
+    """:func:`answer_from_row` for every configuration of a batch, with the hand's default
+    execution (an unsolved row's postures are NaN, null in JSON)."""
     names = model.actuated_joint_names
+    postures = many_postures(model, configs.rows, configs.heights, configs.widths, model.execution)
     return [
         answer_from_row(
             configs.rows[k].tolist(),
@@ -285,6 +387,8 @@ def grasp_answers(
             table_version=table_version,
             region=None if regions is None else regions[k],
             world_from_object=world_from_object,
+            postures=postures[k],
+            execution=model.execution,
         )
         for k in range(configs.n)
     ]

@@ -17,9 +17,17 @@ from typing import Literal
 import numpy as np
 
 from service.core import ik
-from service.core.answer import HEIGHT_TOL, GraspAnswer, Pose, answer_from_row, row_valid
-from service.core.hand_model import FINGER_ROLES, HandModel
+from service.core.answer import (
+    HEIGHT_TOL,
+    GraspAnswer,
+    PhysicsSummary,
+    Pose,
+    answer_from_row,
+    row_valid,
+)
+from service.core.hand_model import FINGER_ROLES, Execution, HandModel
 from service.core.lookup import OUTSIDE_DOMAIN, OUTSIDE_GRID
+from service.core.postures import Postures, grasp_postures, many_postures
 from service.core.quality import QualityParams
 from service.core.solver import STATUS_TEXT
 from service.core.tables import (
@@ -56,6 +64,7 @@ class Deferred:
     region: int
     start: list[float]
     pose: Pose | None
+    execution: Execution | None = None
 
 
 def _m(x: float) -> str:
@@ -136,13 +145,20 @@ def _answer(
     table_version: int | None,
     region: int | None,
     pose: Pose | None,
+    execution: Execution | None,
+    physics: PhysicsSummary | None = None,
+    postures: Postures | None = None,
 ) -> GraspAnswer | Refusal:
     if not row_valid(row, h):
         return _ungraspable(h, w, invalid_reason(model, row, h), "no_valid_configuration")
+    used = model.execution if execution is None else execution
+    if postures is None:
+        postures = grasp_postures(model, row, h, w, used)
     return answer_from_row(
         row, h, w, hand=model.name, root_link=model.root_link,
         joint_names=model.actuated_joint_names, method=method, table_version=table_version,
-        region=region, world_from_object=pose,
+        region=region, world_from_object=pose, postures=postures, execution=used,
+        physics=physics,
     )  # fmt: skip
 
 
@@ -153,9 +169,11 @@ def table_grasp(
     *,
     pose: Pose | None = None,
     full_search: bool = True,
+    execution: Execution | None = None,
 ) -> GraspAnswer | Refusal | Deferred:
-    """One object by the table (``pose``: the object frame in the caller's world frame).
-    With ``full_search=False`` a query whose climb misses comes back :class:`Deferred`."""
+    """One object by the table (``pose``: the object frame in the caller's world frame;
+    ``execution``: the request's, default the hand's). With ``full_search=False`` a query
+    whose climb misses comes back :class:`Deferred`."""
     h, w = float(height), float(width)
     region, solved = table.solve_one(h, w)
     if region < 0:
@@ -168,12 +186,12 @@ def table_grasp(
     if not row_valid(row, h):
         climbed = climb_configuration(table, h, w, solved).tolist()
         if not row_valid(climbed, h):
-            deferred = Deferred(table, h, w, region, row, pose)
+            deferred = Deferred(table, h, w, region, row, pose, execution)
             return finish_search(deferred) if full_search else deferred
         row = climbed
     return _answer(
         table.model, row, h, w, method="table", table_version=table.version, region=region,
-        pose=pose,
+        pose=pose, execution=execution, physics=table.region_physics(region, execution),
     )  # fmt: skip
 
 
@@ -184,6 +202,8 @@ def finish_search(query: Deferred) -> GraspAnswer | Refusal:
     return _answer(
         query.table.model, row, query.height, query.width, method="table",
         table_version=query.table.version, region=query.region, pose=query.pose,
+        execution=query.execution,
+        physics=query.table.region_physics(query.region, query.execution),
     )  # fmt: skip
 
 
@@ -193,8 +213,10 @@ def table_grasps(
     widths: Sequence[float],
     poses: Sequence[Pose | None] | None = None,
     threads: int = 1,
+    executions: Sequence[Execution | None] | None = None,
 ) -> list[GraspAnswer | Refusal]:
-    """Many objects by the table: one vectorised solve (refined where needed) for all."""
+    """Many objects by the table: one vectorised solve (refined where needed) for all, and
+    one compiled pass for their postures."""
     h = np.asarray(heights, dtype=float)
     w = np.asarray(widths, dtype=float)
     out: list[GraspAnswer | Refusal | None] = [None] * h.size
@@ -212,11 +234,16 @@ def table_grasps(
     todo = np.flatnonzero(go)
     if todo.size:
         configs, _ = table_configurations(table, h[todo], w[todo], threads=threads)
-        for k, row in zip(todo.tolist(), configs.rows.tolist(), strict=True):
+        asked = [None] * todo.size if executions is None else [executions[k] for k in todo.tolist()]
+        used = [table.model.execution if e is None else e for e in asked]
+        postures = many_postures(table.model, configs.rows, h[todo], w[todo], used)
+        for n, (k, row) in enumerate(zip(todo.tolist(), configs.rows.tolist(), strict=True)):
+            region = int(where.region[k])
             out[k] = _answer(
                 table.model, row, float(h[k]), float(w[k]), method="table",
-                table_version=table.version, region=int(where.region[k]),
-                pose=None if poses is None else poses[k],
+                table_version=table.version, region=region,
+                pose=None if poses is None else poses[k], execution=used[n],
+                physics=table.region_physics(region, used[n]), postures=postures[n],
             )  # fmt: skip
     return [item for item in out if item is not None]
 
@@ -229,6 +256,7 @@ def optimal_grasp(
     quality: QualityParams,
     *,
     pose: Pose | None = None,
+    execution: Execution | None = None,
 ) -> GraspAnswer | Refusal:
     """One object by the full search (steps i + viii), cold and, where ``table`` covers the
     size, also from its P_T-C (the better is kept; the answer names that table set);
@@ -246,6 +274,7 @@ def optimal_grasp(
     return _answer(
         model, configs.rows[0].tolist(), h, w, method="optimal",
         table_version=None if used is None else used.version, region=None, pose=pose,
+        execution=execution,
     )  # fmt: skip
 
 

@@ -74,6 +74,19 @@ class FingerSpec:
 
 
 @dataclass(frozen=True)
+class Execution:
+    """How an answer's grasp is executed, the defaults of a hand (a request may override them):
+    ``clearance`` (m) between the pre-grasp fingertips and the faces, the normal ``force`` (N)
+    each finger presses with in the squeeze (the thumb opposes their sum), and the ``stiffness``
+    (N·m/rad) of the hand's joint position control, by which a posture error becomes a torque.
+    """
+
+    clearance: float = 0.01
+    force: float = 1.0
+    stiffness: float = 2.0
+
+
+@dataclass(frozen=True)
 class HandModel:
     """Everything the solver needs about one hand.
 
@@ -93,6 +106,7 @@ class HandModel:
     palm_normal: Vec3
     finger_direction: Vec3
     source: dict[str, str] = field(default_factory=dict)
+    execution: Execution = field(default_factory=Execution)
     format: int = MODEL_FORMAT
 
     @property
@@ -198,6 +212,7 @@ class HandModel:
             palm_normal=_triple(data["palm_normal"]),
             finger_direction=_triple(data["finger_direction"]),
             source=dict(data.get("source", {})),
+            execution=Execution(**data.get("execution", {})),
         )
         check_hand_model(model)
         return model

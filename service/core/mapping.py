@@ -19,6 +19,7 @@ import itertools
 import json
 import math
 import sys
+from dataclasses import asdict
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal, NoReturn
@@ -31,6 +32,7 @@ from service.core.hand_model import (
     FINGER_ROLES,
     REST_ROLE,
     BoxSpec,
+    Execution,
     FingerSpec,
     HandModel,
     JointSpec,
@@ -196,6 +198,24 @@ class SourceMapping(_Strict):
     license: Text | None = Field(default=None, description="The URDF's licence (SPDX id or text).")
 
 
+class ExecutionMapping(_Strict):
+    """The hand's defaults for executing a grasp (a request may override each)."""
+
+    clearance: Annotated[float, Field(gt=0, le=0.1)] = Field(
+        default=Execution.clearance,
+        description="Pre-grasp clearance between each fingertip and its face, metres.",
+    )
+    force: Annotated[float, Field(gt=0, le=100)] = Field(
+        default=Execution.force,
+        description="Squeeze: the normal force each finger presses with, newtons (the thumb "
+        "opposes their sum).",
+    )
+    stiffness: Annotated[float, Field(gt=0, le=1000)] = Field(
+        default=Execution.stiffness,
+        description="The stiffness of the hand's joint position control, N·m/rad.",
+    )
+
+
 class HandMapping(_Strict):
     """A hand mapping file, format grasp-hand-mapping/1 (docs/hands.md)."""
 
@@ -218,6 +238,7 @@ class HandMapping(_Strict):
     fingertip_ranges: FingertipRangesMapping = Field(default_factory=FingertipRangesMapping)
     fingers: list[FingerMapping] = Field(min_length=4)
     collision_boxes: list[CollisionBoxMapping] = Field(default_factory=list)
+    execution: ExecutionMapping = Field(default_factory=ExecutionMapping)
     source: SourceMapping | None = None
 
     @_model_validator(mode="after")
@@ -487,6 +508,7 @@ class _Importer:
             palm_normal=palm_normal,
             finger_direction=finger_direction,
             source={} if self.m.source is None else self.m.source.model_dump(exclude_none=True),
+            execution=Execution(**self.m.execution.model_dump()),
         )
         try:
             check_hand_model(model)
@@ -547,6 +569,7 @@ def mapping_from_hand(model: HandModel, urdf_file: str | None = None) -> str:
             for f in model.fingers
         ],
     }
+    data["execution"] = asdict(model.execution)
     if model.source:
         data["source"] = dict(model.source)
     return json.dumps(data, indent=2) + "\n"

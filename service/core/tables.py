@@ -10,12 +10,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from service.core.hand_model import HandModel
+from service.core.answer import PhysicsSummary
+from service.core.hand_model import Execution, HandModel
 from service.core.ik import REF, row_size
 from service.core.lookup import (
     TableArrays,
@@ -59,6 +60,8 @@ class GraspTable:
     regions: list[RegionFit]
     domain: dict[str, Any]  # {"heights", "widths", "runs": [[[first, count], ...] per width]}
     quality: dict[str, float]
+    # the build's MuJoCo checks (offline/physics.py summary; None: the set was not checked)
+    physics: dict[str, Any] | None = field(default=None, repr=False, compare=False)
     hand_arrays: HandArrays = field(init=False, repr=False, compare=False)
 
     @property
@@ -103,8 +106,11 @@ class GraspTable:
         object.__setattr__(self, "decay", QualityParams.from_dict(self.quality).as_array())
 
     @classmethod
-    def from_store(cls, table_set: Any, region_rows: list[Any]) -> GraspTable:
-        """From the ORM rows of a table set and its regions."""
+    def from_store(
+        cls, table_set: Any, region_rows: list[Any], execution: Execution | None = None
+    ) -> GraspTable:
+        """From the ORM rows of a table set and its regions; ``execution``: the hand's current
+        defaults, where they changed since the build (they are not part of the fit)."""
         regions = [
             RegionFit(
                 index=int(r.index),
@@ -118,14 +124,40 @@ class GraspTable:
             for r in region_rows
         ]
         params = table_set.params
+        model = HandModel.from_json(table_set.hand_model)
+        if execution is not None and execution != model.execution:
+            model = replace(model, execution=execution)
         return cls(
             version=int(table_set.version),
-            model=HandModel.from_json(table_set.hand_model),
+            model=model,
             grid=params["grid"],
             regions=regions,
             domain=table_set.domain,
             quality=params["quality"],
+            physics=getattr(table_set, "physics", None),
         )
+
+    def region_physics(
+        self, region: int | None, execution: Execution | None = None
+    ) -> PhysicsSummary | None:
+        """How the build's sampled grasps of ``region`` held in MuJoCo: ``held_fraction``
+        (all six directions), ``directions`` (per direction) and ``samples``; None where the
+        set or the region was not checked, or the checks' squeeze was made with another
+        ``execution`` than this one (default: the hand's)."""
+        if self.physics is None or region is None:
+            return None
+        checked = self.physics.get("execution")
+        asked = self.model.execution if execution is None else execution
+        if checked is None or Execution(**checked) != asked:
+            return None
+        found = self.physics.get("regions", {}).get(str(region))
+        if not found:
+            return None
+        return {
+            "held_fraction": float(found["held_fraction"]),
+            "directions": {k: float(v) for k, v in found["directions"].items()},
+            "samples": int(found["n"]),
+        }
 
     def height_span(self, width: float) -> tuple[float, float] | None:
         """The feasible grid heights at the grid width nearest ``width`` (for messages)."""

@@ -15,8 +15,9 @@ Storage conventions:
 - The grid of a table set is stored as the explicit lists ``grid_heights`` and ``grid_widths``
   (metres, ascending); a sample's ``i``/``j`` index into them. Lists rather than
   min/max/step so that non-uniform grids need no schema change.
-- ``params``, ``stats``, ``timings``, ``domain``, ``partition`` and a region's ``bounds`` are
-  JSON that the store does not interpret; they belong to the builder and the service.
+- ``params``, ``stats``, ``timings``, ``domain``, ``partition``, ``physics``, a region's
+  ``bounds`` and a physics check's ``directions`` are JSON that the store does not interpret;
+  they belong to the builder and the service.
 """
 
 from __future__ import annotations
@@ -169,6 +170,7 @@ class TableSet(Base):
     n_regions: Mapped[int] = mapped_column(default=0)
     job_id: Mapped[str | None] = mapped_column(String(JOB_ID_LENGTH))
     error: Mapped[str | None] = mapped_column(Text)
+    physics: Mapped[dict[str, Any] | None]
 
 
 class Sample(Base):
@@ -225,6 +227,34 @@ class Region(Base):
     max_error: Mapped[dict[str, Any]]
     rms_error: Mapped[dict[str, Any]]
     n_samples: Mapped[int]
+
+
+class PhysicsCheck(Base):
+    """One grasp of a table set checked in MuJoCo (``offline/physics.py``): the table's answer
+    for the sample at (``i``, ``j``), squeezed onto a free box under gravity.
+
+    ``held`` is true when the box held in every direction, ``static_ok`` when no link
+    penetrated the box or another finger at the grasp posture; per direction (``+x`` ...
+    ``-z`` of the object frame) ``directions`` has ``held``, the box's
+    ``displacement`` (m) and ``rotation_deg``; ``penetration`` is the deepest static
+    interpenetration found (m, positive), ``reason`` what failed, in words (None: nothing).
+    """
+
+    __tablename__ = "physics_checks"
+
+    table_set_version: Mapped[int] = mapped_column(
+        ForeignKey("table_sets.version", ondelete="CASCADE"), primary_key=True
+    )
+    i: Mapped[int] = mapped_column(primary_key=True)
+    j: Mapped[int] = mapped_column(primary_key=True)
+    height: Mapped[float]
+    width: Mapped[float]
+    region: Mapped[int | None]
+    held: Mapped[bool]
+    static_ok: Mapped[bool]
+    directions: Mapped[dict[str, Any]]
+    penetration: Mapped[float | None]
+    reason: Mapped[str | None] = mapped_column(Text)
 
 
 class BuildJob(Base):

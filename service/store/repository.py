@@ -55,6 +55,7 @@ from service.store.jobs import (
     update_job,
 )
 from service.store.models import ActiveTableSet, Hand, TableSet, TableSetStatus, utcnow
+from service.store.physics import insert_physics_checks, load_physics_checks
 from service.store.samples import (
     SAMPLE_COLUMNS,
     count_regions,
@@ -87,10 +88,12 @@ __all__ = [
     "hand_model",
     "hand_stamps",
     "heartbeat",
+    "insert_physics_checks",
     "insert_regions",
     "insert_samples",
     "list_hands",
     "list_table_sets",
+    "load_physics_checks",
     "load_regions",
     "load_sample_columns",
     "load_samples",
@@ -276,13 +279,23 @@ def fail_table_set(
     return True
 
 
+# Keys of a hand model document that do not change what a table set holds: ``execution``
+# (the defaults of the postures, computed per answer) may change, or be absent in a model
+# stored before it existed, and the set is still the hand's.
+RUNTIME_MODEL_KEYS = frozenset({"execution"})
+
+
+def _fitted_part(model_json: str) -> dict[str, Any]:
+    return {k: v for k, v in json.loads(model_json).items() if k not in RUNTIME_MODEL_KEYS}
+
+
 def check_hand_model(table_set: TableSet, model_json: str) -> None:
     """``HandModelMismatch`` unless ``table_set`` was built with the hand model ``model_json``
-    (the same JSON document, whatever its formatting)."""
+    (the same JSON document, whatever its formatting, but for :data:`RUNTIME_MODEL_KEYS`)."""
     if table_set.hand_model is None:
         why = "it was built before table sets kept their hand model, so its model is unknown"
         raise HandModelMismatch(table_set.version, table_set.hand, why)
-    if json.loads(table_set.hand_model) != json.loads(model_json):
+    if _fitted_part(table_set.hand_model) != _fitted_part(model_json):
         why = (
             f"it was built with another {table_set.hand!r} model (sha256 "
             f"{table_set.hand_sha256[:12]}…, this server's is {model_sha256(model_json)[:12]}…)"

@@ -24,12 +24,14 @@ REBUILD: dict[str, Any] = {
     "width_min": WIDTH[0],
     "width_max": WIDTH[1],
     "workers": 1,
+    "physics_samples": 1,
 }
 
 
 def build_params() -> BuildParams:
     grid = GridSpec(HEIGHT[0], HEIGHT[1], STEP, WIDTH[0], WIDTH[1], STEP)
-    return BuildParams(hand=HAND, grid=grid, workers=1, off_grid_samples=20)
+    # one MuJoCo check per region: every answer quotes its region's, in a second per build
+    return BuildParams(hand=HAND, grid=grid, workers=1, off_grid_samples=20, physics_samples=1)
 
 
 def build_mini(url: str, job_id: str | None = None, activate: bool = True) -> int:

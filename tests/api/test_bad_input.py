@@ -69,6 +69,21 @@ CASES: list[tuple[str, Any, int, str, str | None, str]] = [
     ("body is array", [GOOD], 422, "invalid_body", None, "JSON object"),
     ("body is number", 3, 422, "invalid_body", None, "JSON object"),
     ("ungraspable", with_(height=0.07, width=0.08), 422, "ungraspable", None, "feasible"),
+    ("execution not object", with_(execution=1), 422, "invalid_value", "execution", "object"),
+    ("negative clearance", with_(execution={"clearance": -0.01}), 422, "invalid_value",
+     "execution.clearance", "> 0"),
+    ("huge clearance", with_(execution={"clearance": 0.5}), 422, "invalid_value",
+     "execution.clearance", "0.1"),
+    ("zero force", with_(execution={"force": 0}), 422, "invalid_value", "execution.force",
+     "> 0"),
+    ("string force", with_(execution={"force": "2"}), 422, "invalid_value", "execution.force",
+     "number"),
+    ("NaN stiffness", with_(execution={"stiffness": float("nan")}), 422, "invalid_value",
+     "execution.stiffness", "NaN"),
+    ("huge stiffness", with_(execution={"stiffness": 1e6}), 422, "invalid_value",
+     "execution.stiffness", "1000"),
+    ("unknown execution field", with_(execution={"speed": 1}), 422, "invalid_value",
+     "execution.speed", "not a known"),
 ]  # fmt: skip
 
 

@@ -72,7 +72,9 @@ def built(tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Path, dict[str
     assert (
         main(["hand", "import", str(urdf), "--mapping", str(mapping), "--database-url", url]) == 0
     )
-    run_build(BuildParams(hand=NAME, grid=GRID, workers=1, off_grid_samples=10), url)
+    run_build(
+        BuildParams(hand=NAME, grid=GRID, workers=1, off_grid_samples=10, physics_samples=0), url
+    )
     return url, urdf, json.loads(mapping.read_text())
 
 

@@ -23,6 +23,7 @@ GRID = GridSpec(0.004, 0.100, 0.006, 0.016, 0.118, 0.006)
 
 
 def _params(**kw) -> BuildParams:
+    kw.setdefault("physics_samples", 1)  # one MuJoCo check per region
     return BuildParams(grid=GRID, off_grid_samples=40, workers=2, **kw)
 
 
@@ -169,6 +170,7 @@ def test_report_files_show_real_content(built, tmp_path: Path) -> None:
         "fig7_reference_point.png",
         "fig8_regions.png",
         "fig9_quality.png",
+        "physics_held.png",
         "summary.json",
     } <= names
     import json
@@ -254,3 +256,49 @@ def test_a_set_that_fails_validation_is_not_published(built) -> None:
     with factory.begin() as s:
         assert repository.list_table_sets(s)[-1].status == "failed"
         assert repository.active_version(s, "allegro_right") == version
+
+
+def test_every_region_is_checked_in_physics_and_the_summary_counts_the_rows(built) -> None:
+    url, version, _ = built
+    factory = db.make_session_factory(db.make_engine(url))
+    with factory.begin() as s:
+        ts = repository.get_table_set(s, version)
+        checks = repository.load_physics_checks(s, version)
+        regions = {r.index for r in repository.load_regions(s, version)}
+        samples = {(x.i, x.j): x for x in repository.load_samples(s, version, limit=100_000)}
+        physics = ts.physics
+    assert {c.region for c in checks} == regions  # at least one check per region
+    assert physics["n"] == len(checks) and physics["held"] == sum(c.held for c in checks)
+    assert physics["held_fraction"] >= 0.9  # the gate the set passed
+    for c in checks:  # each a feasible sample of its region, every direction recorded
+        sample = samples[(c.i, c.j)]
+        assert sample.feasible and sample.region == c.region
+        assert set(c.directions) == {"+x", "-x", "+y", "-y", "+z", "-z"}
+        assert c.held == all(d["held"] for d in c.directions.values())
+        assert (c.reason is None) == (c.held and c.static_ok)
+    for region, part in physics["regions"].items():
+        mine = [c for c in checks if c.region == int(region)]
+        assert part["n"] == len(mine)
+        assert part["held_fraction"] == sum(c.held for c in mine) / len(mine)
+    table = _table(url, version)
+    assert table.region_physics(checks[0].region)["samples"] >= 1
+
+
+def test_a_set_whose_grasps_do_not_hold_is_not_published(built) -> None:
+    from offline.build import BuildRejected
+    from offline.physics import PhysicsParams
+
+    url, version, _ = built
+    before = _db_digest(url)
+    slippery = PhysicsParams(friction=0.05)  # a box this slippery slides out under gravity
+    with pytest.raises(BuildRejected, match="held in all six directions and passed"):
+        run_build(_params(physics=slippery), url)
+    assert _db_digest(url) == before
+    factory = db.make_session_factory(db.make_engine(url))
+    with factory.begin() as s:
+        refused = repository.list_table_sets(s)[-1]
+        assert refused.status == "failed"
+        assert repository.active_version(s, "allegro_right") == version
+        # the refused set keeps why: its checks and their summary
+        assert refused.physics["ok_fraction"] < 0.9 and refused.physics["failures"]
+        assert len(repository.load_physics_checks(s, refused.version)) == refused.physics["n"]

@@ -28,7 +28,12 @@ from tests.api.conftest import wait_for
 
 HAND = "allegro_right"
 # 3 × 3 samples: a build's whole life in about a second once the kernels are loaded.
-TINY = BuildParams(grid=GridSpec(0.02, 0.04, 0.01, 0.04, 0.06, 0.01), workers=1, off_grid_samples=5)
+TINY = BuildParams(
+    grid=GridSpec(0.02, 0.04, 0.01, 0.04, 0.06, 0.01),
+    workers=1,
+    off_grid_samples=5,
+    physics_samples=0,
+)
 ROOT = Path(__file__).resolve().parents[2]
 
 

@@ -166,3 +166,34 @@ def test_a_hand_the_package_no_longer_ships_becomes_imported(
         repository.store_hand(session, NAME, renamed(), URDF, MAPPING, shipped=True)
         repository.sync_shipped_hands(session)
         assert not repository.get_hand(session, NAME).shipped
+
+
+def test_a_set_built_before_execution_defaults_existed_is_still_served() -> None:
+    """``execution`` (the postures' defaults) is not part of what a set was fitted with: a set
+    whose stored model lacks it, or has other defaults, is the hand's; a changed joint is not."""
+    import json
+    from types import SimpleNamespace
+
+    from service.core.hand_model import load_hand
+    from service.store.errors import HandModelMismatch
+    from service.store.repository import check_hand_model
+
+    current = load_hand("allegro_right").to_json()
+    old = json.loads(current)
+    del old["execution"]  # as stored by builds before it existed
+    other = {
+        **json.loads(current),
+        "execution": {"clearance": 0.02, "force": 3.0, "stiffness": 1.0},
+    }
+
+    def built_with(model: dict) -> SimpleNamespace:
+        return SimpleNamespace(
+            version=1, hand="allegro_right", hand_model=json.dumps(model), hand_sha256="0" * 64
+        )
+
+    for stored in (old, other):
+        check_hand_model(built_with(stored), current)
+    moved = json.loads(current)
+    moved["joints"][0]["xyz"] = [0.0, 0.0, 0.1]
+    with pytest.raises(HandModelMismatch):
+        check_hand_model(built_with(moved), current)

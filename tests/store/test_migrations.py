@@ -16,7 +16,15 @@ from sqlalchemy.exc import IntegrityError
 from service.store import db
 from service.store.models import Base
 
-TABLES = {"hands", "table_sets", "samples", "regions", "build_jobs", "active_table_sets"}
+TABLES = {
+    "hands",
+    "table_sets",
+    "samples",
+    "regions",
+    "build_jobs",
+    "active_table_sets",
+    "physics_checks",
+}
 
 
 @pytest.fixture

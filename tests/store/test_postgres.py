@@ -48,8 +48,12 @@ def test_migrations_round_trip_and_match_the_models(url: str) -> None:
 
 def test_two_builds_and_replicas_follow_the_pointer(url: str) -> None:
     grid = GridSpec(0.004, 0.06, 0.008, 0.02, 0.1, 0.008)
-    first, _ = run_build(BuildParams(grid=grid, off_grid_samples=10, workers=1), url)
-    second, _ = run_build(BuildParams(grid=grid, off_grid_samples=10, workers=1), url)
+    first, _ = run_build(
+        BuildParams(grid=grid, off_grid_samples=10, workers=1, physics_samples=0), url
+    )
+    second, _ = run_build(
+        BuildParams(grid=grid, off_grid_samples=10, workers=1, physics_samples=0), url
+    )
     replicas = [db.make_session_factory(db.make_engine(url)) for _ in range(2)]
     for factory in replicas:
         with factory.begin() as session:

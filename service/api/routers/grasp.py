@@ -21,7 +21,14 @@ from service.api.body import parse_json_body
 from service.api.errors import error_responses
 from service.api.examples import request_body
 from service.api.metrics import QUERY_METHOD
-from service.api.query import grasp_optimal, pose_of, resolve_hand, searched, table_query
+from service.api.query import (
+    execution_of,
+    grasp_optimal,
+    pose_of,
+    resolve_hand,
+    searched,
+    table_query,
+)
 from service.api.schemas import GraspAnswer, GraspBatchRequest, GraspBatchResponse, GraspRequest
 from service.api.state import AppState
 from service.core.answer import answer_json
@@ -52,8 +59,9 @@ async def grasp(request: Request) -> Response:
         served = state.served(hand)
         quality = served.quality if served is not None else QualityParams()
         model, pose = state.known_hand(hand).model, pose_of(body)
+        execution = execution_of(body, model)
         answer = await state.run_heavy(
-            lambda: grasp_optimal(model, served, body.height, body.width, pose, quality)
+            lambda: grasp_optimal(model, served, body.height, body.width, pose, quality, execution)
         )
     else:
         result = table_query(state, body)

@@ -61,6 +61,7 @@ def get_table(version: Version, session: SessionDep) -> dict[str, Any]:
         "timings": table_set.timings,
         "domain": table_set.domain,
         "partition": table_set.partition,
+        "physics": table_set.physics,
         "error": table_set.error,
     }
 
