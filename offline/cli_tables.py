@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import sys
+from collections.abc import Callable
 
 from offline.grid import GridSpec
 from service.core.quality import QualityParams
@@ -132,6 +134,28 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _number(text: str, ok: Callable[[float], bool], what: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and ok(value)):
+        raise argparse.ArgumentTypeError(f"{text!r} is not {what}")
+    return value
+
+
+def _positive(text: str) -> float:
+    return _number(text, lambda v: v > 0, "a positive number")
+
+
+def _fraction(text: str) -> float:
+    return _number(text, lambda v: 0 <= v <= 1, "a fraction between 0 and 1")
+
+
+def _count(text: str) -> int:
+    return int(_number(text, lambda v: v >= 0 and v == int(v), "a whole number ≥ 0"))
+
+
 def add_table_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     from offline.cli import default_hand
 
@@ -159,18 +183,18 @@ def add_table_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore
     build.add_argument("--off-grid-samples", type=int, default=200)
     build.add_argument(
         "--physics-samples",
-        type=int,
+        type=_count,
         default=400,
         help="grasps checked in MuJoCo, spread over the regions, at least one each (0: none)",
     )
     build.add_argument(
         "--min-held",
-        type=float,
+        type=_fraction,
         default=0.9,
         help="publish only if this fraction of the checked grasps held in all 6 directions",
     )
-    build.add_argument("--friction", type=float, default=1.0, help="MuJoCo check: box friction")
-    build.add_argument("--object-mass", type=float, default=0.1, help="MuJoCo check: box, kg")
+    build.add_argument("--friction", type=_positive, default=1.0, help="MuJoCo check: box friction")
+    build.add_argument("--object-mass", type=_positive, default=0.1, help="MuJoCo check: box, kg")
     build.add_argument("--job-id", help="an existing queued job row to report into")
     build.add_argument(
         "--json", action="store_true", help="print the summary as one JSON line on stdout"

@@ -175,6 +175,7 @@ class DirectionResult:
     held: bool
     displacement: float
     rotation_deg: float
+    unstable: bool = False  # MuJoCo reset the state (bad accelerations): not a verdict
 
 
 @dataclass(frozen=True)
@@ -397,8 +398,12 @@ def _direction(scene: _Scene, state: np.ndarray, gravity: Vec3) -> DirectionResu
     every = max(1, round(p.sample_every / m.opt.timestep))
     steps = round(p.duration / m.opt.timestep)
     worst_d, worst_r = scene.offset()
+    # A diverging simulation is reset by MuJoCo to where the answer put the box, which would
+    # read as held: any reset (in the squeeze before, or here) fails the direction instead.
     for _ in range(0, steps, every):
         mujoco.mj_step(m, d, every)
+        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
+            return DirectionResult(False, worst_d, worst_r, unstable=True)
         disp, turn = scene.offset()
         worst_d, worst_r = max(worst_d, disp), max(worst_r, turn)
         if worst_d >= p.displacement_limit or worst_r >= p.rotation_limit_deg:
@@ -407,6 +412,8 @@ def _direction(scene: _Scene, state: np.ndarray, gravity: Vec3) -> DirectionResu
 
 
 def _direction_reason(name: str, r: DirectionResult, p: PhysicsParams) -> str:
+    if r.unstable:
+        return f"the simulation diverged under gravity along {name}"
     if r.displacement >= p.displacement_limit:
         return f"slipped along {name}"
     return f"turned {r.rotation_deg:.0f}° under gravity along {name}"

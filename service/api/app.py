@@ -18,7 +18,7 @@ from service.api import errors
 from service.api.docs import install_docs
 from service.api.examples import install_openapi
 from service.api.metrics import Metrics, MetricsMiddleware
-from service.api.routers import admin, grasp, hands, ops, tables
+from service.api.routers import admin, box, grasp, hands, ops, tables
 from service.api.schemas import GraspBatchRequest, GraspRequest
 from service.api.state import AppState
 from service.logs import configure_logging
@@ -63,7 +63,7 @@ def create_app(settings: Settings | None = None, *, tune: bool = False) -> FastA
     errors.install_handlers(app)
     install_docs(app)
     app.add_middleware(MetricsMiddleware, metrics=metrics, log_requests=settings.access_log)
-    for module in (grasp, hands, tables, admin, ops):
+    for module in (grasp, box, hands, tables, admin, ops):
         app.include_router(module.router)
     install_openapi(app, [GraspRequest, GraspBatchRequest])
     return app

@@ -13,7 +13,7 @@ from dataclasses import replace
 from typing import Any
 
 from service.api.errors import ApiError
-from service.api.schemas import GraspRequest
+from service.api.schemas import ExecutionOptions, GraspRequest
 from service.api.served import ServedTable, hand_context
 from service.core.answer import GraspAnswer, Pose
 from service.core.grasp import (
@@ -50,12 +50,14 @@ def answered(result: GraspAnswer | Refusal) -> GraspAnswer:
     return result
 
 
+def execution_over(model: HandModel, asked: ExecutionOptions) -> Execution:
+    """Execution options over the hand's defaults."""
+    return replace(model.execution, **asked.model_dump(exclude_none=True))
+
+
 def execution_of(request: GraspRequest, model: HandModel) -> Execution | None:
     """The request's execution parameters over the hand's defaults (None: the defaults)."""
-    asked = request.execution
-    if asked is None:
-        return None
-    return replace(model.execution, **asked.model_dump(exclude_none=True))
+    return None if request.execution is None else execution_over(model, request.execution)
 
 
 def pose_of(request: GraspRequest) -> Pose | None:
@@ -109,6 +111,7 @@ __all__ = [
     "MAX_OPTIMAL_SIZE",
     "answered",
     "execution_of",
+    "execution_over",
     "grasp_optimal",
     "hand_context",
     "pose_of",

@@ -92,6 +92,81 @@ class GraspRequest(_Inbound):
     )
 
 
+# --- POST /grasp/box -------------------------------------------------------------------------
+
+
+class BoxIn(_Inbound):
+    """An oriented box as perception gives it: edge lengths along its own axes and its pose."""
+
+    size: Annotated[list[PositiveLength], Field(min_length=3, max_length=3)] = Field(
+        description="edge lengths along the box's x, y, z axes, m"
+    )
+    pose: ObjectPose = Field(description="the box centre and axes in the caller's world frame")
+
+
+class SupportIn(_Inbound):
+    """A plane the hand must not go through: the free side is normal · p ≥ offset."""
+
+    normal: Annotated[list[FiniteFloat], Field(min_length=3, max_length=3)]
+    offset: FiniteFloat = Field(0.0, description="m, along the normal from the world origin")
+
+    @field_validator("normal")
+    @classmethod
+    def _direction(cls, n: list[float]) -> list[float]:
+        norm = math.sqrt(math.fsum(c * c for c in n))
+        if not norm > 1e-9:
+            raise ValueError("must have a non-zero length")
+        return [c / norm for c in n]
+
+
+MAX_BOX_CANDIDATES = 24
+
+
+class BoxGraspRequest(_Inbound):
+    box: BoxIn
+    hand: Annotated[str, Field(strict=True, min_length=1, max_length=64)] | None = Field(
+        None, description="a stored hand (GET /hands); default: the server's default hand"
+    )
+    support: SupportIn | None = Field(
+        None, description="e.g. the table the box stands on: no hand link may cross it"
+    )
+    max_candidates: Annotated[int, Field(strict=True, ge=1, le=MAX_BOX_CANDIDATES)] = Field(
+        5, description=f"how many ranked grasps to answer, 1 to {MAX_BOX_CANDIDATES}"
+    )
+    symmetric: Literal["dedupe", "all"] = Field(
+        "dedupe",
+        description="dedupe: one grasp per way of taking the box (its 180° symmetries give "
+        "the same grasp mirrored); all: every mirrored variant that passes",
+    )
+    execution: ExecutionOptions | None = None
+
+
+class BoxAxes(TypedDict):
+    width: Annotated[str, Field(description="the box axis along the grasp's width")]
+    approach_face: Annotated[str, Field(description="the face the palm approaches, e.g. +z")]
+    thumb_face: Annotated[str, Field(description="the width face the thumb presses on")]
+
+
+class BoxCandidate(TypedDict):
+    rank: int
+    box_axes: BoxAxes
+    depth: Annotated[float, Field(description="m from the approached face to the grasp plane")]
+    width: float
+    q: float
+    support_clearance: Annotated[
+        float | None, Field(description="m, the hand's least height above the support plane")
+    ]
+    answer: GraspAnswer
+
+
+class BoxGraspResponse(TypedDict):
+    hand: str
+    table_version: int
+    count: int
+    considered: Annotated[int, Field(description="ways of taking the box enumerated (24)")]
+    candidates: list[BoxCandidate]
+
+
 # --- POST /grasp/batch -----------------------------------------------------------------------
 
 

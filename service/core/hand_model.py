@@ -9,6 +9,7 @@ at run time: the model JSON is enough.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import asdict, dataclass, field
 from importlib import resources
 from typing import Any
@@ -233,6 +234,9 @@ def check_hand_model(model: HandModel) -> None:
     The kinematic conditions the solver needs (parallel flexion axes, a thumb that can
     oppose) are checked where the canonical frames are derived, in ``structure.py``.
     """
+    for key, value in asdict(model.execution).items():
+        if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+            raise ValueError(f"hand {model.name!r}: execution {key} {value!r} must be > 0")
     names = [j.name for j in model.joints]
     if len(set(names)) != len(names):
         raise ValueError(f"hand {model.name!r}: duplicate joint names")

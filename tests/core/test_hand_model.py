@@ -241,3 +241,14 @@ def test_an_explicit_pad_normal_gives_the_derived_frame(shipped: Hand) -> None:
     np.testing.assert_allclose(turned[:, :, 0], -derived[:, :, 0], atol=1e-12)
     np.testing.assert_allclose(turned[:, :, 1], -derived[:, :, 1], atol=1e-12)
     np.testing.assert_allclose(turned[:, :, 2], derived[:, :, 2], atol=1e-12)
+
+
+def test_a_model_with_non_positive_execution_defaults_is_refused() -> None:
+    import json
+
+    from service.core.hand_model import HandModel, load_hand
+
+    data = json.loads(load_hand("allegro_right").to_json())
+    data["execution"]["stiffness"] = 0.0
+    with pytest.raises(ValueError, match="execution stiffness"):
+        HandModel.from_dict(data)

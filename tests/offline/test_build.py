@@ -302,3 +302,24 @@ def test_a_set_whose_grasps_do_not_hold_is_not_published(built) -> None:
         # the refused set keeps why: its checks and their summary
         assert refused.physics["ok_fraction"] < 0.9 and refused.physics["failures"]
         assert len(repository.load_physics_checks(s, refused.version)) == refused.physics["n"]
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "words"),
+    [
+        ("--min-held", "90", "between 0 and 1"),
+        ("--physics-samples", "-1", "whole number"),
+        ("--friction", "0", "positive"),
+        ("--object-mass", "nan", "positive"),
+    ],
+)
+def test_bad_physics_options_are_refused_before_any_build(option, value, words, tmp_path) -> None:
+    url = f"sqlite:///{tmp_path / 'none.db'}"
+    done = subprocess.run(
+        [sys.executable, "-m", "offline", "build", "--database-url", url, option, value],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 2 and option in done.stderr and words in done.stderr
+    assert not (tmp_path / "none.db").exists()

@@ -206,6 +206,18 @@ def test_each_direction_starts_from_the_squeezed_state_whatever_ran_before() -> 
     assert any(not r.held for r in forward.values()) and any(r.held for r in forward.values())
 
 
+def test_a_diverging_simulation_is_not_held() -> None:
+    """MuJoCo resets a diverging simulation to its start, where the box sits in the hand: a
+    step far too long for the servos must fail, not pass as held."""
+    result = check_grasp(
+        load_hand("allegro_right"),
+        dataclasses.replace(inputs("allegro_right"), stiffness=200.0),
+        dataclasses.replace(PARAMS, timestep=0.05),
+    )
+    assert not result.held and all(r.unstable for r in result.directions.values())
+    assert result.reason is not None and "diverged" in result.reason
+
+
 def test_a_tall_box_ending_at_the_grasp_plane_tips_over() -> None:
     """With the box ending at z = 0 the contacts sit on its bottom edges: a tall narrow box
     turns out of the grasp, the same box continuing below it holds."""

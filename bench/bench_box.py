@@ -1,0 +1,126 @@
+"""Ranked grasps of a box (``service.core.boxgrasp``) against one table answer, on the default
+build, and optionally a figure of one box's ranked candidates. Run from the repository root::
+
+    .venv/bin/python bench/bench_box.py [--boxes 200] [--plot docs/figures/box_candidates.png]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_http import build_table
+
+from service.core.answer import answer_json
+from service.core.boxgrasp import Box, BoxRefusal, Support, box_grasps
+from service.core.grasp import table_grasp
+from service.core.kinematics import collision_geometry
+from service.core.tables import GraspTable
+from service.store import db, repository
+
+EXAMPLE = Box(np.array([0.03, 0.1, 0.16]), np.eye(3), np.array([0.0, 0.0, 0.08]))
+TABLE_TOP = Support(np.array([0.0, 0.0, 1.0]), 0.0)
+
+
+def _box_edges(ax, box: Box, colour: str) -> None:  # type: ignore[no-untyped-def]
+    half = box.size / 2
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * half
+    world = corners @ box.rot.T + box.centre
+    for a in range(8):
+        for b in range(a + 1, 8):
+            if np.sum(np.abs(corners[a] - corners[b]) > 1e-12) == 1:
+                ax.plot(*world[[a, b]].T, color=colour, lw=0.8)
+
+
+def plot(table: GraspTable, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    result = box_grasps(table, EXAMPLE, support=TABLE_TOP, max_candidates=4)
+    assert not isinstance(result, BoxRefusal), result
+    fig = plt.figure(figsize=(4 * len(result), 4.2))
+    for n, c in enumerate(result, start=1):
+        ax = fig.add_subplot(1, len(result), n, projection="3d")
+        _box_edges(ax, EXAMPLE, "tab:cyan")
+        a = c.answer
+        wrist = Rotation.from_quat(a["wrist"]["orientation"]).as_matrix()
+        geometry = collision_geometry(
+            table.model, a["joints"]["position"], wrist, a["wrist"]["position"]
+        )
+        for centre, rot, half in zip(
+            geometry.box_centre, geometry.box_rot, geometry.box_half, strict=True
+        ):
+            _box_edges(ax, Box(2 * half, rot, centre), "0.4")
+        ax.scatter(*geometry.sphere_centre[:4].T, c=["red", "blue", "green", "orange"], s=30)
+        ax.set_title(
+            f"#{c.rank}: width along {c.width_axis}, from {c.approach_face}\n"
+            f"depth {1000 * c.depth:.0f} mm, Q {a['quality']['q']:.3f}",
+            fontsize=9,
+        )
+        ax.set_box_aspect((1, 1, 1))
+        lim = 0.2
+        ax.set(xlim=(-lim, lim), ylim=(-lim, lim), zlim=(0, 2 * lim))
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax.set_zticks([])
+    fig.suptitle(
+        "POST /grasp/box: a 30 × 100 × 160 mm box on a table (z = 0), ranked grasps", fontsize=10
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    print(path)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--boxes", type=int, default=200)
+    parser.add_argument("--plot", help="write the ranked candidates of one box here")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        url = f"sqlite:///{Path(tmp) / 'bench.db'}"
+        version = build_table(url, 0.001)
+        with db.make_session_factory(db.make_engine(url))() as session:
+            table = GraspTable.from_store(
+                repository.get_table_set(session, version),
+                repository.load_regions(session, version),
+            )
+    rng = np.random.default_rng(0)
+    boxes = [
+        Box(rng.uniform(0.02, 0.16, 3), Rotation.random(random_state=rng).as_matrix(), np.zeros(3))
+        for _ in range(args.boxes)
+    ]
+    box_grasps(table, boxes[0])  # compile and warm
+    for label, support in (("no support", None), ("a support plane", TABLE_TOP)):
+        times, answered = [], 0
+        for box in boxes:
+            placed = Box(box.size, box.rot, np.array([0, 0, np.abs(box.rot[2]) @ box.size / 2]))
+            t0 = time.perf_counter()
+            result = box_grasps(table, placed, support=support)
+            times.append(time.perf_counter() - t0)
+            answered += not isinstance(result, BoxRefusal)
+        print(
+            f"box_grasps, {label}: median {1e3 * np.median(times):.2f} ms, p99 "
+            f"{1e3 * np.percentile(times, 99):.2f} ms; {answered}/{len(boxes)} boxes graspable"
+        )
+    one = []
+    for _ in range(500):
+        t0 = time.perf_counter()
+        answer_json(table_grasp(table, 0.03, 0.05))
+        one.append(time.perf_counter() - t0)
+    print(f"one /grasp table answer with its JSON: median {1e6 * np.median(one):.1f} us")
+    if args.plot:
+        plot(table, args.plot)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,204 @@
+"""``POST /grasp/box``: a box and its pose in, ranked world-frame grasps out, checked through
+the hand's URDF (yourdfpy), not the service's kinematics: the fingertips on the chosen faces,
+no collision box or fingertip sphere through the support plane, in the grasp posture and in
+the pre-grasp posture at both ends of the approach."""
+
+from __future__ import annotations
+
+import itertools
+from typing import Any
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+from scipy.spatial.transform import Rotation
+
+from service.core.hand_model import FINGER_ROLES, load_hand
+from tests.core import reference
+from tests.core.urdf_fk import shipped_kinematics
+
+HAND = "allegro_right"
+MODEL = load_hand(HAND)
+URDF_FK = shipped_kinematics(HAND)
+BOXES = reference.obstacle_boxes(MODEL, URDF_FK)
+RADII = reference.radii(MODEL)
+TOL = 1e-6  # m
+AXIS = {"x": 0, "y": 1, "z": 2}
+
+
+def _pose(position: Any, orientation: Any) -> np.ndarray:
+    m = np.eye(4)
+    m[:3, :3] = Rotation.from_quat(orientation).as_matrix()
+    m[:3, 3] = position
+    return m
+
+
+def _hand_in_world(wrist: dict[str, Any], names: list[str], q: list[float]) -> dict[str, Any]:
+    """The URDF's link poses in the world for a wrist pose and joint vector."""
+    world = _pose(wrist["position"], wrist["orientation"])
+    poses = URDF_FK.poses(reference.joint_cfg(names, q))
+    return {link: world @ pose for link, pose in poses.items()}
+
+
+def _lowest(poses: dict[str, Any], normal: np.ndarray) -> float:
+    """Least n · p over every collision box corner and fingertip sphere."""
+    low = np.inf
+    for b in BOXES:
+        pose = poses[b.link] @ b.origin
+        reach = np.abs(normal @ pose[:3, :3]) @ (b.size / 2)
+        low = min(low, float(normal @ pose[:3, 3] - reach))
+    centres = reference.tip_centres(MODEL, poses)
+    return min(low, float((centres @ normal - RADII).min()))
+
+
+def _check_candidate(c: dict[str, Any], box: dict[str, Any], support: dict[str, Any] | None):
+    answer = c["answer"]
+    names = answer["joints"]["name"]
+    size = np.array(box["size"])
+    box_pose = _pose(box["pose"]["position"], box["pose"]["orientation"])
+    poses = _hand_in_world(answer["wrist"], names, answer["postures"]["grasp"]["position"])
+    centres = reference.tip_centres(MODEL, poses)  # world, thumb index middle ring
+    in_box = (centres - box_pose[:3, 3]) @ box_pose[:3, :3]
+    i = AXIS[c["box_axes"]["width"]]
+    thumb_sign = 1.0 if c["box_axes"]["thumb_face"][0] == "+" else -1.0
+    assert c["box_axes"]["thumb_face"][1] == c["box_axes"]["width"]
+    sides = np.array([thumb_sign, -thumb_sign, -thumb_sign, -thumb_sign])
+    # each sphere touches its face from outside: the centre a radius beyond it
+    np.testing.assert_allclose(in_box[:, i], sides * (size[i] / 2 + RADII), atol=TOL)
+    contacts = in_box.copy()
+    contacts[:, i] = sides * size[i] / 2
+    for other in {0, 1, 2} - {i}:  # the contact point inside the face's rectangle
+        assert (np.abs(contacts[:, other]) <= size[other] / 2 + TOL).all(), (other, contacts)
+    j = AXIS[c["box_axes"]["approach_face"][1]]
+    sign = 1.0 if c["box_axes"]["approach_face"][0] == "+" else -1.0
+    # the fingertip centres on the grasp plane, the depth inwards from the approached face
+    np.testing.assert_allclose(sign * (sign * size[j] / 2 - in_box[:, j]), c["depth"], atol=TOL)
+    assert c["depth"] < size[j]  # the box goes on below the grasp plane
+    assert c["width"] == pytest.approx(size[i])
+    if support is not None:
+        n = np.array(support["normal"]) / np.linalg.norm(support["normal"])
+        offset = support.get("offset", 0.0)
+        pre = answer["approach"]["pregrasp_wrist"]
+        pre_q = answer["postures"]["pregrasp"]["position"]
+        lows = [_lowest(poses, n)] + [
+            _lowest(_hand_in_world(wrist, names, pre_q), n) for wrist in (answer["wrist"], pre)
+        ]
+        assert min(lows) >= offset - TOL
+        assert min(lows) - offset == pytest.approx(c["support_clearance"], abs=TOL)
+
+
+def _random_box(rng: np.random.Generator) -> dict[str, Any]:
+    return {
+        "size": rng.uniform(0.02, 0.16, 3).tolist(),
+        "pose": {
+            "position": rng.uniform(-0.5, 0.5, 3).tolist(),
+            "orientation": Rotation.random(random_state=rng).as_quat().tolist(),
+        },
+    }
+
+
+def _resting_support(box: dict[str, Any]) -> dict[str, Any]:
+    """A table under the box: world z up through the box's lowest corner."""
+    pose = _pose(box["pose"]["position"], box["pose"]["orientation"])
+    half = np.abs(pose[:3, :3]) @ (np.array(box["size"]) / 2)
+    return {"normal": [0.0, 0.0, 1.0], "offset": float(pose[2, 3] - half[2])}
+
+
+def test_random_boxes_give_grasps_on_their_faces_above_the_support(
+    shared_client: TestClient,
+) -> None:
+    rng = np.random.default_rng(12)
+    answered = 0
+    for n in range(40):
+        box = _random_box(rng)
+        support = _resting_support(box) if n % 2 else None
+        body: dict[str, Any] = {"box": box, "max_candidates": 6}
+        if support is not None:
+            body["support"] = support
+        r = shared_client.post("/grasp/box", json=body)
+        if r.status_code == 422:
+            assert r.json()["error"] == "ungraspable" and "cannot be grasped" in r.json()["message"]
+            continue
+        assert r.status_code == 200, r.json()
+        result = r.json()
+        assert result["count"] == len(result["candidates"]) >= 1
+        qs = [c["q"] for c in result["candidates"]]
+        assert all(a >= b - 1e-3 for a, b in itertools.pairwise(qs))  # ranked by Q
+        ways = [(c["box_axes"]["width"], c["box_axes"]["approach_face"][1])
+                for c in result["candidates"]]  # fmt: skip
+        assert len(set(ways)) == len(ways)  # deduplicated: one per way of taking the box
+        for c in result["candidates"]:
+            assert c["answer"]["wrist"]["frame"] == "world" and c["answer"]["valid"]
+            _check_candidate(c, box, support)
+        answered += 1
+    assert answered >= 8
+
+
+def test_a_box_on_a_table_is_never_taken_through_the_table(shared_client: TestClient) -> None:
+    box = {"size": [0.05, 0.1, 0.06], "pose": {"position": [0.3, 0.0, 0.03],
+                                               "orientation": [0, 0, 0, 1]}}  # fmt: skip
+    free = shared_client.post("/grasp/box", json={"box": box, "max_candidates": 24,
+                                                  "symmetric": "all"}).json()  # fmt: skip
+    support = {"normal": [0, 0, 2.0], "offset": 0.0}  # any length: normalised
+    body = {"box": box, "support": support, "max_candidates": 24, "symmetric": "all"}
+    held = shared_client.post("/grasp/box", json=body)
+    assert held.status_code == 200, held.json()
+    faces = {c["box_axes"]["approach_face"] for c in held.json()["candidates"]}
+    assert "-z" not in faces  # from below means through the table
+    assert "-z" in {c["box_axes"]["approach_face"] for c in free["candidates"]}
+    for c in held.json()["candidates"]:
+        _check_candidate(c, box, {"normal": [0, 0, 1.0], "offset": 0.0})
+    dedupe = shared_client.post("/grasp/box", json={"box": box, "support": support,
+                                                    "max_candidates": 24}).json()  # fmt: skip
+    assert 1 <= dedupe["count"] <= held.json()["count"]
+
+
+def test_an_ungraspable_box_names_the_best_candidates_shortfall(shared_client: TestClient) -> None:
+    r = shared_client.post(
+        "/grasp/box",
+        json={"box": {"size": [0.3, 0.3, 0.3], "pose": {"position": [0, 0, 0],
+                                                        "orientation": [0, 0, 0, 1]}}},
+    )  # fmt: skip
+    assert r.status_code == 422 and r.json()["error"] == "ungraspable"
+    assert "best candidate" in r.json()["message"] and "300 × 300 × 300 mm" in r.json()["message"]
+
+
+GOOD_BOX = {"size": [0.05, 0.1, 0.06], "pose": {"position": [0, 0, 0], "orientation": [0, 0, 0, 1]}}
+
+
+@pytest.mark.parametrize(
+    ("body", "field"),
+    [
+        ({"box": {**GOOD_BOX, "size": [0.05, 0, 0.06]}}, "box.size"),
+        ({"box": {**GOOD_BOX, "size": [0.05, -0.1, 0.06]}}, "box.size"),
+        ({"box": {**GOOD_BOX, "size": [0.05, 0.1]}}, "box.size"),
+        ({"box": {**GOOD_BOX, "pose": {"position": [0, 0, 0], "orientation": [0, 0, 0, 0]}}},
+         "box.pose.orientation"),
+        ({"box": {**GOOD_BOX, "pose": {"position": [0, 0, 0], "orientation": [0, 0, 1, 1]}}},
+         "box.pose.orientation"),
+        ({"box": GOOD_BOX, "support": {"normal": [0, 0, 0]}}, "support.normal"),
+        ({"box": GOOD_BOX, "max_candidates": 0}, "max_candidates"),
+        ({"box": GOOD_BOX, "max_candidates": 25}, "max_candidates"),
+        ({"box": GOOD_BOX, "symmetric": "some"}, "symmetric"),
+        ({"box": GOOD_BOX, "execution": {"force": -1}}, "execution.force"),
+        ({}, "box"),
+    ],
+)  # fmt: skip
+def test_bad_box_requests_name_the_field(
+    shared_client: TestClient, body: dict[str, Any], field: str
+) -> None:
+    r = shared_client.post("/grasp/box", json=body)
+    assert r.status_code == 422, r.json()
+    assert r.json()["field"] is not None and r.json()["field"].startswith(field), r.json()
+
+
+def test_non_finite_sizes_are_refused(shared_client: TestClient) -> None:
+    import json
+
+    body = json.dumps({"box": {**GOOD_BOX, "size": [0.05, float("nan"), 0.06]}}, allow_nan=True)
+    r = shared_client.post("/grasp/box", content=body, headers={"content-type": "application/json"})
+    assert r.status_code == 422 and r.json()["field"].startswith("box.size")
+
+
+def test_fingers_are_the_roles_order() -> None:
+    assert FINGER_ROLES == ("thumb", "index", "middle", "ring")  # sides above assume it
