@@ -65,6 +65,17 @@ def pose_of(request: GraspRequest) -> Pose | None:
     return None if pose is None else Pose.from_position_quaternion(pose.position, pose.orientation)
 
 
+def served_table(state: Any, name: str | None) -> ServedTable:
+    """The served table of the hand a request names (or the default), its kernels ready;
+    raises ``warming_up``, ``unknown_hand`` or ``no_table``."""
+    state.require_kernels()
+    hand = resolve_hand(name, state.settings.default_hand)
+    served: ServedTable | None = state.served(hand)
+    if served is None:
+        raise state.no_table(hand)
+    return served
+
+
 def table_query(state: Any, request: GraspRequest) -> GraspAnswer | Deferred:
     """One object by the table, on the event loop: one compiled call (median 6.4 µs) and, where
     its row is not valid (3.8% of sizes), the short climb (median 0.3 ms, at most 1 ms;
@@ -75,12 +86,7 @@ def table_query(state: Any, request: GraspRequest) -> GraspAnswer | Deferred:
     ``state`` is the app's :class:`~service.api.state.AppState`. Raises ``warming_up``,
     ``unknown_hand``, ``no_table``, ``out_of_range`` or ``ungraspable``.
     """
-    state.require_kernels()
-    hand = resolve_hand(request.hand, state.settings.default_hand)
-    served = state.served(hand)
-    if served is None:
-        raise state.no_table(hand)
-    table = served.table
+    table = served_table(state, request.hand).table
     result = table_grasp(
         table, request.height, request.width, pose=pose_of(request), full_search=False,
         execution=execution_of(request, table.model),
@@ -118,5 +124,6 @@ __all__ = [
     "refused",
     "resolve_hand",
     "searched",
+    "served_table",
     "table_query",
 ]

@@ -31,7 +31,7 @@ import numpy as np
 
 from service.core import ik
 from service.core.answer import GraspAnswer, Pose
-from service.core.grasp import Refusal, _answer, invalid_reason
+from service.core.grasp import Refusal, invalid_reason, row_answer
 from service.core.hand_model import Execution
 from service.core.kinematics import collision_geometry
 from service.core.postures import Postures, many_postures
@@ -81,7 +81,6 @@ class BoxRefusal:
     """No candidate holds the box: ``message`` names the best one's shortfall."""
 
     message: str
-    considered: int
 
 
 def _q_rank(q: Any) -> int:
@@ -183,12 +182,10 @@ def box_grasps(
                 pairs[(i, j)] = np.arange(len(heights), len(heights) + depths.size)
                 heights += depths.tolist()
                 widths += [float(box.size[i])] * depths.size
-    considered = len(frames)
     if not heights:
         return BoxRefusal(
             f"the box {_mm(box.size)} is too thin: no face leaves {_m(min_below)} below a "
             f"grasp plane at the table's lowest height {_m(table.grid['height'][0])}",
-            considered,
         )
     h, w = np.asarray(heights), np.asarray(widths)
     where = table.locate_many(h, w)
@@ -212,7 +209,7 @@ def box_grasps(
                 chosen.append((f, k))
                 frame_of.append(index)
     if not chosen:
-        return BoxRefusal(_shortfall(model, table, box, pairs, rows, h, w, where), considered)
+        return BoxRefusal(_shortfall(model, table, box, rows, h, w, where))
     k_row = np.array([k for _, k in chosen])
     grasp_rows = rows[k_row]
     axes = np.stack([f[4] for f, _ in chosen])  # O in the box frame, (n, 3, 3)
@@ -227,7 +224,7 @@ def box_grasps(
     on_faces = (np.abs(contact_y) <= 0.5 * along[:, None] + 1e-12).all(axis=1)
     if not on_faces.any():
         why = "every graspable way puts a fingertip beyond the box's edge"
-        return BoxRefusal(f"the box {_mm(box.size)} cannot be grasped: {why}", considered)
+        return BoxRefusal(f"the box {_mm(box.size)} cannot be grasped: {why}")
     # In rank order (Q, then depth; the support clearance only breaks ties within those), the
     # postures and the support are evaluated a chunk of groups at a time, until enough pass.
     groups: dict[tuple[int, float], list[int]] = {}
@@ -266,12 +263,12 @@ def box_grasps(
             "every graspable way takes the hand through the support plane (the best "
             f"clearance is {_m(float(clearance.max()))})"
         )
-        return BoxRefusal(f"the box {_mm(box.size)} cannot be grasped: {why}", considered)
+        return BoxRefusal(f"the box {_mm(box.size)} cannot be grasped: {why}")
     out = []
     for rank, c in enumerate(ranked[:max_candidates], start=1):
         (i, j, sz, sx, _), k = chosen[c]
         pose = Pose(tuple(world_rot[c].ravel().tolist()), tuple(world_pos[c].tolist()))  # type: ignore[arg-type]
-        answer = _answer(
+        answer = row_answer(
             model, grasp_rows[c].tolist(), float(h[k]), float(w[k]), method="table",
             table_version=table.version, region=int(where.region[k]), pose=pose,
             execution=used, physics=table.region_physics(int(where.region[k]), used),
@@ -301,7 +298,6 @@ def _shortfall(
     model: Any,
     table: GraspTable,
     box: Box,
-    pairs: dict[tuple[int, int], np.ndarray],
     rows: np.ndarray,
     h: np.ndarray,
     w: np.ndarray,

@@ -135,7 +135,7 @@ def invalid_reason(model: HandModel, row: Sequence[float], h: float) -> str:
     return "the configuration is not valid"
 
 
-def _answer(
+def row_answer(
     model: HandModel,
     row: list[float],
     h: float,
@@ -149,6 +149,8 @@ def _answer(
     physics: PhysicsSummary | None = None,
     postures: Postures | None = None,
 ) -> GraspAnswer | Refusal:
+    """One solved row as the answer (its postures computed unless given), or why it is not
+    a valid configuration."""
     if not row_valid(row, h):
         return _ungraspable(h, w, invalid_reason(model, row, h), "no_valid_configuration")
     used = model.execution if execution is None else execution
@@ -189,7 +191,7 @@ def table_grasp(
             deferred = Deferred(table, h, w, region, row, pose, execution)
             return finish_search(deferred) if full_search else deferred
         row = climbed
-    return _answer(
+    return row_answer(
         table.model, row, h, w, method="table", table_version=table.version, region=region,
         pose=pose, execution=execution, physics=table.region_physics(region, execution),
     )  # fmt: skip
@@ -199,7 +201,7 @@ def finish_search(query: Deferred) -> GraspAnswer | Refusal:
     """A deferred table query, by the full search from its table row's P_T-C."""
     start = np.asarray(query.start)
     row = search_configuration(query.table, query.height, query.width, start).tolist()
-    return _answer(
+    return row_answer(
         query.table.model, row, query.height, query.width, method="table",
         table_version=query.table.version, region=query.region, pose=query.pose,
         execution=query.execution,
@@ -239,7 +241,7 @@ def table_grasps(
         postures = many_postures(table.model, configs.rows, h[todo], w[todo], used)
         for n, (k, row) in enumerate(zip(todo.tolist(), configs.rows.tolist(), strict=True)):
             region = int(where.region[k])
-            out[k] = _answer(
+            out[k] = row_answer(
                 table.model, row, float(h[k]), float(w[k]), method="table",
                 table_version=table.version, region=region,
                 pose=None if poses is None else poses[k], execution=used[n],
@@ -271,7 +273,7 @@ def optimal_grasp(
     used = table if covers else None
     hand = model if used is None else used.hand_arrays
     configs = optimal_with_table(used, hand, [h], [w], quality)
-    return _answer(
+    return row_answer(
         model, configs.rows[0].tolist(), h, w, method="optimal",
         table_version=None if used is None else used.version, region=None, pose=pose,
         execution=execution,
@@ -285,6 +287,7 @@ __all__ = [
     "finish_search",
     "invalid_reason",
     "optimal_grasp",
+    "row_answer",
     "table_grasp",
     "table_grasps",
 ]

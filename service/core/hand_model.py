@@ -10,10 +10,12 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from importlib import resources
-from typing import Any
+from typing import Any, TypeVar
 
+T = TypeVar("T")
 MODEL_FORMAT = 2  # version of the model JSON document
 FINGER_ROLES = ("thumb", "index", "middle", "ring")  # the paper's T, I, M, R, in this order
 REST_ROLE = "rest"  # an extra finger held at its rest posture (still an obstacle)
@@ -221,6 +223,18 @@ class HandModel:
     @classmethod
     def from_json(cls, text: str) -> HandModel:
         return cls.from_dict(json.loads(text))
+
+
+def derived(model: HandModel, key: str, build: Callable[[HandModel], T]) -> T:
+    """A value derived from ``model`` once and kept on the model object itself under ``key``
+    (not a field: equality and the JSON ignore it; ``dataclasses.replace`` makes a model
+    without it), so every view of a hand (the solver's, the kinematics', the postures') is
+    built once per model object."""
+    cached: T | None = model.__dict__.get(key)
+    if cached is None:
+        cached = build(model)
+        object.__setattr__(model, key, cached)
+    return cached
 
 
 def _triple(values: Any) -> Vec3:

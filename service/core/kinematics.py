@@ -23,7 +23,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from service.core.hand_model import FINGER_ROLES, HandModel
+from service.core.hand_model import FINGER_ROLES, HandModel, derived
 from service.core.structure import joint_order
 
 FloatArray = NDArray[np.float64]
@@ -132,14 +132,8 @@ def build_kinematics(model: HandModel) -> HandKinematics:
 
 
 def kinematics_for(model: HandModel) -> HandKinematics:
-    """The hand's kinematics, derived once and cached on the model object itself (not a
-    field, so equality and the JSON ignore it; ``dataclasses.replace`` makes a new model
-    without it)."""
-    cached: HandKinematics | None = model.__dict__.get("_kinematics")
-    if cached is None:
-        cached = build_kinematics(model)
-        object.__setattr__(model, "_kinematics", cached)
-    return cached
+    """The hand's kinematics, derived once per model object (:func:`derived`)."""
+    return derived(model, "_kinematics", build_kinematics)
 
 
 # ------------------------------------------------------------------------------ kernels

@@ -53,7 +53,7 @@ import numpy as np
 from numba import njit
 
 from service.core import ik
-from service.core.hand_model import FINGER_ROLES, Execution, HandModel
+from service.core.hand_model import FINGER_ROLES, Execution, HandModel, derived
 from service.core.kinematics import (
     FloatArray,
     IntArray,
@@ -166,13 +166,8 @@ def _descends(parent: IntArray, link: int, ancestor: int) -> bool:
 
 
 def finger_arrays_for(model: HandModel) -> FingerArrays:
-    """:class:`FingerArrays`, derived once and cached on the model object (as
-    :func:`service.core.kinematics.kinematics_for`)."""
-    cached: FingerArrays | None = model.__dict__.get("_posture_fingers")
-    if cached is None:
-        cached = build_finger_arrays(model)
-        object.__setattr__(model, "_posture_fingers", cached)
-    return cached
+    """:class:`FingerArrays`, derived once per model object (:func:`derived`)."""
+    return derived(model, "_posture_fingers", build_finger_arrays)
 
 
 # ------------------------------------------------------------------------------ kernels

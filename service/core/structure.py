@@ -26,7 +26,14 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from service.core.hand_model import FINGER_ROLES, FingerSpec, HandModel, JointSpec, load_hand
+from service.core.hand_model import (
+    FINGER_ROLES,
+    FingerSpec,
+    HandModel,
+    JointSpec,
+    derived,
+    load_hand,
+)
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -635,11 +642,7 @@ def arrays_for_model(model: HandModel) -> HandArrays:
     """Cached kernels' view of a hand model: on the model object itself (its JSON document,
     the key for equal models, costs 2 ms to write: too much for every optimal search), and
     by that document for another object of the same model."""
-    cached: HandArrays | None = model.__dict__.get("_kernel_arrays")
-    if cached is None:
-        cached = _arrays_for_json(model.to_json())
-        object.__setattr__(model, "_kernel_arrays", cached)  # not a field: eq and JSON ignore it
-    return cached
+    return derived(model, "_kernel_arrays", lambda m: _arrays_for_json(m.to_json()))
 
 
 @lru_cache(maxsize=8)

@@ -63,6 +63,8 @@ class GraspTable:
     # the build's MuJoCo checks (offline/physics.py summary; None: the set was not checked)
     physics: dict[str, Any] | None = field(default=None, repr=False, compare=False)
     hand_arrays: HandArrays = field(init=False, repr=False, compare=False)
+    physics_regions: dict[int, PhysicsSummary] = field(init=False, repr=False, compare=False)
+    physics_execution: Execution | None = field(init=False, repr=False, compare=False)
 
     @property
     def hand(self) -> str:
@@ -104,6 +106,21 @@ class GraspTable:
         object.__setattr__(self, "arrays", arrays)
         object.__setattr__(self, "hand_arrays", arrays_for_model(self.model))
         object.__setattr__(self, "decay", QualityParams.from_dict(self.quality).as_array())
+        # What every answer quotes of the physics, read out of the summary once.
+        checked = (self.physics or {}).get("execution")
+        regions: dict[int, PhysicsSummary] = {
+            int(region): {
+                "held_fraction": float(part["held_fraction"]),
+                "directions": {k: float(v) for k, v in part["directions"].items()},
+                "samples": int(part["n"]),
+            }
+            for region, part in (self.physics or {}).get("regions", {}).items()
+            if part.get("n")
+        }
+        object.__setattr__(self, "physics_regions", regions)
+        object.__setattr__(
+            self, "physics_execution", None if checked is None else Execution(**checked)
+        )
 
     @classmethod
     def from_store(
@@ -144,20 +161,11 @@ class GraspTable:
         (all six directions), ``directions`` (per direction) and ``samples``; None where the
         set or the region was not checked, or the checks' squeeze was made with another
         ``execution`` than this one (default: the hand's)."""
-        if self.physics is None or region is None:
+        if region is None or self.physics_execution is None:
             return None
-        checked = self.physics.get("execution")
-        asked = self.model.execution if execution is None else execution
-        if checked is None or Execution(**checked) != asked:
+        if self.physics_execution != (self.model.execution if execution is None else execution):
             return None
-        found = self.physics.get("regions", {}).get(str(region))
-        if not found:
-            return None
-        return {
-            "held_fraction": float(found["held_fraction"]),
-            "directions": {k: float(v) for k, v in found["directions"].items()},
-            "samples": int(found["n"]),
-        }
+        return self.physics_regions.get(region)
 
     def height_span(self, width: float) -> tuple[float, float] | None:
         """The feasible grid heights at the grid width nearest ``width`` (for messages)."""

@@ -9,7 +9,7 @@ import numpy as np
 from fastapi import APIRouter, Request
 
 from service.api.errors import ApiError, error_responses
-from service.api.query import execution_over, resolve_hand
+from service.api.query import execution_over, served_table
 from service.api.schemas import BoxGraspRequest, BoxGraspResponse
 from service.api.state import AppState
 from service.core.answer import Pose
@@ -26,12 +26,7 @@ router = APIRouter(tags=["grasp"])
 )
 async def grasp_box(body: BoxGraspRequest, request: Request) -> dict[str, Any]:
     state: AppState = request.app.state.grasp
-    state.require_kernels()
-    hand = resolve_hand(body.hand, state.settings.default_hand)
-    served = state.served(hand)
-    if served is None:
-        raise state.no_table(hand)
-    table = served.table
+    table = served_table(state, body.hand).table
     pose = Pose.from_position_quaternion(body.box.pose.position, body.box.pose.orientation)
     box = Box(np.array(body.box.size), np.array(pose.rot).reshape(3, 3), np.array(pose.pos))
     support = (
@@ -55,7 +50,7 @@ async def grasp_box(body: BoxGraspRequest, request: Request) -> dict[str, Any]:
     if isinstance(result, BoxRefusal):
         raise ApiError(422, "ungraspable", result.message)
     return {
-        "hand": hand,
+        "hand": table.hand,
         "table_version": table.version,
         "count": len(result),
         "considered": len(FRAMES),
