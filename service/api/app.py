@@ -21,6 +21,7 @@ from service.api.metrics import Metrics, MetricsMiddleware
 from service.api.routers import admin, box, grasp, hands, ops, tables
 from service.api.schemas import GraspBatchRequest, GraspRequest
 from service.api.state import AppState
+from service.api.viewer import install_viewer
 from service.logs import configure_logging
 from service.settings import Settings, get_settings
 
@@ -62,6 +63,7 @@ def create_app(settings: Settings | None = None, *, tune: bool = False) -> FastA
     )
     errors.install_handlers(app)
     install_docs(app)
+    install_viewer(app)
     app.add_middleware(MetricsMiddleware, metrics=metrics, log_requests=settings.access_log)
     for module in (grasp, box, hands, tables, admin, ops):
         app.include_router(module.router)

@@ -8,7 +8,7 @@ calls it for one size or a batch, so the per-object cost is the kernels' and not
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -40,7 +40,7 @@ class TableArrays(NamedTuple):
 def _cell(axis: FloatArray, x: float) -> tuple[int, int]:
     """Grid indices below and above x (equal when x is on a grid line)."""
     n = axis.shape[0]
-    above = min(max(np.searchsorted(axis, x - POINT_TOL), 0), n - 1)
+    above: Any = min(max(np.searchsorted(axis, x - POINT_TOL), 0), n - 1)
     if abs(axis[above] - x) <= POINT_TOL:
         return above, above
     return max(above - 1, 0), above

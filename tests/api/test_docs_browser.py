@@ -9,16 +9,11 @@ Debian's as root). Non-local host names do not resolve in that browser, as offli
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import re
-import shutil
 import signal
-import socket
 import subprocess
-import threading
-import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,13 +21,15 @@ from typing import Any
 from urllib.parse import urlsplit
 
 import pytest
-import uvicorn
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
 
 from service.api.app import create_app
 from service.api.docs import CONTENT_SECURITY_POLICY, STATIC_DIR
+from tests.api.browser import chromium, live_server
 from tests.api.conftest import make_settings, sqlite_url
+
+__all__ = ["chromium"]  # a fixture: pytest finds it by name in this module
 
 LOCAL_HOSTS = {"127.0.0.1", "localhost"}
 IGNORED_SCHEMES = {"data", "blob", "about", "chrome"}
@@ -42,29 +39,6 @@ REDOC_LOGO = "https://cdn.redoc.ly/redoc/logo-mini.svg"
 
 
 # --- the server ---------------------------------------------------------------------------
-
-
-@contextlib.contextmanager
-def live_server(app: FastAPI) -> Iterator[str]:
-    """Serve ``app`` with uvicorn on a free loopback port in a thread; yield its base URL."""
-    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-    sock.bind(("127.0.0.1", 0))
-    port = sock.getsockname()[1]
-    server = uvicorn.Server(uvicorn.Config(app, log_level="warning"))
-    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
-    thread.start()
-    try:
-        deadline = time.monotonic() + 60
-        while not server.started:
-            assert thread.is_alive(), "the server stopped while starting"
-            assert time.monotonic() < deadline, "the server did not start within 60 s"
-            time.sleep(0.02)
-        yield f"http://127.0.0.1:{port}"
-    finally:
-        server.should_exit = True
-        thread.join(30)
-        sock.close()
 
 
 def service_app(tmp_path: Path) -> FastAPI:
@@ -81,24 +55,6 @@ def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, Fas
 
 
 # --- the browser --------------------------------------------------------------------------
-
-
-@pytest.fixture(scope="session")
-def chromium() -> str:
-    configured = os.environ.get("GRASP_TEST_CHROMIUM")
-    if configured:
-        path = shutil.which(configured)
-        if path is None:
-            pytest.fail(f"GRASP_TEST_CHROMIUM={configured!r} is not an executable")
-        return path
-    for name in ("chromium", "chromium-browser", "google-chrome"):
-        path = shutil.which(name)
-        if path:
-            return path
-    pytest.skip(
-        "no Chromium: set GRASP_TEST_CHROMIUM or install one (scripts/ensure-chromium.sh "
-        "installs Debian's chromium as root)"
-    )
 
 
 @dataclass

@@ -9,8 +9,10 @@ from starlette.responses import Response
 
 from service.api.deps import SessionDep, StateDep
 from service.api.errors import ApiError, error_responses
+from service.api.placement import place_hand
 from service.api.schemas import HandDetail, HandSummary
 from service.api.served import KnownHand
+from service.api.view_schemas import ForwardKinematicsRequest, ForwardKinematicsResponse
 from service.core.hand_model import FINGER_ROLES, HandModel
 from service.store import repository
 
@@ -116,3 +118,21 @@ def get_urdf(name: HandName, state: StateDep, session: SessionDep) -> Response:
 def get_mapping(name: HandName, state: StateDep, session: SessionDep) -> Response:
     _known(state, session, name)
     return Response(_stored_text(session, name, "mapping"), media_type="application/json")
+
+
+@router.post(
+    "/{name}/forward_kinematics",
+    response_model=ForwardKinematicsResponse,
+    responses=error_responses(400, 404, 422, 503),
+    summary="Every link's pose and the collision geometry for a joint vector and wrist pose",
+)
+def forward_kinematics(
+    name: HandName, body: ForwardKinematicsRequest, state: StateDep, session: SessionDep
+) -> dict[str, Any]:
+    """The forward kinematics of the hand's URDF tree (angles are not clamped to the joint
+    limits), with its collision boxes and fingertip spheres placed: what ``/viewer`` draws.
+    Pass an answer's ``postures.pregrasp`` with its ``approach.pregrasp_wrist``, or
+    ``joints``/``postures.grasp``/``postures.squeeze`` with its ``wrist``."""
+    known = _known(state, session, name)
+    state.require_kernels()
+    return place_hand(known.model, body)

@@ -1,0 +1,179 @@
+"""``/viewer`` in a real headless Chromium (Debian's, driven by Playwright), on the mini table.
+
+WebGL there is software rendering (``--enable-unsafe-swiftshader``). One browser page for the
+module, used in order: it loads with no request outside the server and no console error, the
+hand is drawn, changing the width changes the drawing, a click on the map picks that size,
+and an ungraspable size shows the API's reason. Skips without Chromium or Playwright.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+from urllib.parse import urlsplit
+
+import httpx
+import numpy as np
+import pytest
+
+from service.api.app import create_app
+from tests.api.browser import chromium, live_server
+from tests.api.conftest import KERNEL_TIMEOUT, _copy, make_settings
+
+__all__ = ["chromium"]  # a fixture: pytest finds it by name in this module
+
+sync_api = pytest.importorskip("playwright.sync_api", reason="Playwright is a dev dependency")
+Image = pytest.importorskip("PIL.Image", reason="Pillow decodes the screenshots")
+
+LAUNCH_ARGS = [
+    "--no-sandbox",
+    "--enable-unsafe-swiftshader",  # WebGL without a GPU
+    "--use-angle=swiftshader",
+    "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1",  # as offline
+]
+SETTLE_MS = 30_000
+BACKGROUND = np.array([0xF4, 0xF5, 0xF7])
+
+
+@pytest.fixture(scope="module")
+def server(seeded_template: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    url = _copy(seeded_template, tmp_path_factory.mktemp("viewer") / "grasp.db")
+    app = create_app(make_settings(url))
+    with live_server(app) as base:
+        assert app.state.grasp.kernels_ready.wait(KERNEL_TIMEOUT), "kernels not ready"
+        yield base
+
+
+class Page:
+    """The viewer in one browser page, with everything it requested and logged."""
+
+    def __init__(self, page: Any, base: str) -> None:
+        self.page = page
+        self.base = base
+        self.requests: list[str] = []
+        self.problems: list[str] = []
+        page.on("request", lambda r: self.requests.append(r.url))
+        page.on("pageerror", lambda e: self.problems.append(f"page error: {e}"))
+        page.on(
+            "console",
+            lambda m: self.problems.append(f"console {m.type}: {m.text}")
+            if m.type in ("error", "warning")
+            else None,
+        )
+
+    def drawn(self, count_before: int) -> str:
+        """Wait for the next drawing after ``count_before``; its state (drawn or refused)."""
+        # a selector, not a JS predicate: the page's CSP forbids eval, which predicates use
+        self.page.wait_for_selector(
+            f'#scene[data-drawn]:not([data-drawn="{count_before}"])', timeout=SETTLE_MS
+        )
+        return str(self.page.locator("#scene").get_attribute("data-state"))
+
+    def count(self) -> int:
+        return int(self.page.locator("#scene").get_attribute("data-drawn") or 0)
+
+    def set_input(self, selector: str, value: str) -> str:
+        before = self.count()
+        self.page.fill(selector, value)
+        return self.drawn(before)
+
+    def scene_pixels(self) -> np.ndarray:
+        png = self.page.locator("#scene canvas").screenshot()
+        return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=np.int16)
+
+    def fact(self, name: str) -> str:
+        return str(self.page.locator(f'#facts dd[data-fact="{name}"]').inner_text())
+
+
+@pytest.fixture(scope="module")
+def viewer(chromium: str, server: str) -> Iterator[Page]:
+    with sync_api.sync_playwright() as playwright:
+        browser = playwright.chromium.launch(executable_path=chromium, args=LAUNCH_ARGS)
+        try:
+            page = Page(browser.new_page(viewport={"width": 1200, "height": 800}), server)
+            page.page.goto(f"{server}/viewer")
+            assert page.drawn(0) == "drawn", page.page.locator("#message").inner_text()
+            yield page
+        finally:
+            browser.close()
+
+
+def _hand_pixels(pixels: np.ndarray) -> float:
+    """The fraction of the picture in the links' steel blue (shaded), not the background's
+    grey, the object's sand or the fingertips' role colours."""
+    r, g, b = pixels[..., 0], pixels[..., 1], pixels[..., 2]
+    return float(((b - r > 40) & (b - g > 15)).mean())
+
+
+def _api(server: str, body: dict[str, Any]) -> httpx.Response:
+    return httpx.post(f"{server}/grasp", json={"hand": "allegro_right", **body}, timeout=30)
+
+
+def test_the_page_loads_from_the_server_alone_without_errors(viewer: Page) -> None:
+    outside = [u for u in viewer.requests if urlsplit(u).scheme not in ("data", "blob")]
+    outside = [u for u in outside if not u.startswith(viewer.base + "/")]
+    assert outside == [], "the viewer requested URLs outside the server"
+    asked = {urlsplit(u).path for u in viewer.requests}
+    assert {"/grasp", "/hands/allegro_right", "/hands/allegro_right/forward_kinematics"} <= asked
+    assert "/tables/1/map" in asked
+    assert viewer.problems == []
+
+
+def test_the_hand_is_drawn_with_the_answers_figures(viewer: Page, server: str) -> None:
+    pixels = viewer.scene_pixels()
+    assert (np.abs(pixels - BACKGROUND).sum(axis=-1) > 30).mean() > 0.05, "a blank picture"
+    assert _hand_pixels(pixels) > 0.01, "no hand in the picture"
+    answer = _api(server, {"height": 0.03, "width": 0.05}).json()
+    assert viewer.fact("Q") == f"{answer['quality']['q']:.4f}"
+    assert viewer.fact("region") == str(answer["region"])
+    assert viewer.fact("table version") == "1"
+
+
+def test_changing_the_width_changes_the_drawing(viewer: Page, server: str) -> None:
+    before = viewer.scene_pixels()
+    assert viewer.set_input("#width", "60") == "drawn"
+    after = viewer.scene_pixels()
+    changed = (np.abs(after - before).sum(axis=-1) > 30).mean()
+    assert changed > 0.005, f"only {changed:.2%} of the picture changed"
+    answer = _api(server, {"height": 0.03, "width": 0.06}).json()
+    assert viewer.fact("Q") == f"{answer['quality']['q']:.4f}"
+
+
+def test_a_click_on_the_map_shows_that_size(viewer: Page, server: str) -> None:
+    grid = httpx.get(f"{server}/tables/1/map", timeout=30).json()
+    i, j = 1, 2  # 20 mm high, 40 mm wide on the mini grid
+    canvas = viewer.page.locator("#map")
+    left, top, width, height = map(float, str(canvas.get_attribute("data-plot")).split(","))
+    box = canvas.bounding_box()
+    assert box is not None
+    scale = box["width"] / float(str(canvas.get_attribute("width")))
+    i0, rows, j0, cols = map(int, str(canvas.get_attribute("data-cells")).split(","))
+    assert i0 <= i < i0 + rows and j0 <= j < j0 + cols
+    x = (left + (j - j0 + 0.5) * width / cols) * scale
+    y = (top + height - (i - i0 + 0.5) * height / rows) * scale
+    before = viewer.count()
+    canvas.click(position={"x": x, "y": y})
+    assert viewer.drawn(before) == "drawn"
+    assert float(viewer.page.input_value("#height")) == pytest.approx(grid["heights"][i] * 1000)
+    assert float(viewer.page.input_value("#width")) == pytest.approx(grid["widths"][j] * 1000)
+    answer = _api(server, {"height": grid["heights"][i], "width": grid["widths"][j]}).json()
+    assert viewer.fact("Q") == f"{answer['quality']['q']:.4f}"
+
+
+def test_an_ungraspable_size_shows_its_reason_and_no_hand(viewer: Page, server: str) -> None:
+    viewer.set_input("#height", "70")
+    assert viewer.set_input("#width", "80") == "refused"
+    refusal = _api(server, {"height": 0.07, "width": 0.08})
+    assert refusal.status_code == 422
+    error = refusal.json()
+    message = viewer.page.locator("#message")
+    assert message.inner_text() == f"{error['error']}: {error['message']}"
+    assert "error" in str(message.get_attribute("class"))
+    assert _hand_pixels(viewer.scene_pixels()) < 0.001  # the object alone
+    # the one console line: Chromium's own note of the 422 answer, not a script error
+    assert viewer.problems == [
+        "console error: Failed to load resource: the server responded with a status of 422 "
+        "(Unprocessable Entity)"
+    ]
