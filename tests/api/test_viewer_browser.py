@@ -2,8 +2,8 @@
 
 WebGL there is software rendering (``--enable-unsafe-swiftshader``). One browser page for the
 module, used in order: it loads with no request outside the server and no console error, the
-hand is drawn, changing the width changes the drawing, a click on the map picks that size,
-and an ungraspable size shows the API's reason. Skips without Chromium or Playwright.
+hand is drawn, changing the width changes the drawing, a click on the map picks that size, a
+box shows its ranked grasps, and an ungraspable size shows the API's reason. Skips without Chromium or Playwright.
 """
 
 from __future__ import annotations
@@ -58,9 +58,11 @@ class Page:
         page.on("pageerror", lambda e: self.problems.append(f"page error: {e}"))
         page.on(
             "console",
-            lambda m: self.problems.append(f"console {m.type}: {m.text}")
-            if m.type in ("error", "warning")
-            else None,
+            lambda m: (
+                self.problems.append(f"console {m.type}: {m.text}")
+                if m.type in ("error", "warning")
+                else None
+            ),
         )
 
     def drawn(self, count_before: int) -> str:
@@ -160,6 +162,34 @@ def test_a_click_on_the_map_shows_that_size(viewer: Page, server: str) -> None:
     assert float(viewer.page.input_value("#width")) == pytest.approx(grid["widths"][j] * 1000)
     answer = _api(server, {"height": grid["heights"][i], "width": grid["widths"][j]}).json()
     assert viewer.fact("Q") == f"{answer['quality']['q']:.4f}"
+
+
+def test_a_box_shows_its_ranked_grasps(viewer: Page, server: str) -> None:
+    viewer.set_input("#pz", "80")  # the box's centre, 80 mm above the support plane z = 0
+    before = viewer.count()
+    viewer.page.select_option("#mode", "box")
+    assert viewer.drawn(before) == "drawn", viewer.page.locator("#message").inner_text()
+    body = {
+        "hand": "allegro_right",
+        "box": {"size": [0.03, 0.1, 0.16], "pose": {"position": [0, 0, 0.08],
+                                                    "orientation": [0, 0, 0, 1]}},
+        "support": {"normal": [0, 0, 1], "offset": 0.0},
+    }  # fmt: skip
+    result = httpx.post(f"{server}/grasp/box", json=body, timeout=30).json()
+    options = viewer.page.locator("#candidate option")
+    assert options.count() == result["count"] >= 2
+    for n in (0, 1):
+        if n:
+            before = viewer.count()
+            viewer.page.select_option("#candidate", index=n)
+            assert viewer.drawn(before) == "drawn"
+        candidate = result["candidates"][n]
+        assert viewer.fact("Q") == f"{candidate['q']:.4f}"
+        assert viewer.fact("depth") == f"{1000 * candidate['depth']:.1f} mm"
+    assert _hand_pixels(viewer.scene_pixels()) > 0.01
+    before = viewer.count()
+    viewer.page.select_option("#mode", "size")
+    assert viewer.drawn(before) == "drawn"
 
 
 def test_an_ungraspable_size_shows_its_reason_and_no_hand(viewer: Page, server: str) -> None:

@@ -56,9 +56,8 @@ const scene = new THREE.Scene();
 THREE.Object3D.DEFAULT_UP.set(0, 0, 1);
 const camera = new THREE.PerspectiveCamera(40, 1, 0.001, 10);
 camera.up.set(0, 0, 1);
-camera.position.set(0.38, -0.5, 0.34);
+const CAMERA_OFFSET = new THREE.Vector3(0.38, -0.5, 0.285);  // from the point looked at
 const controls = new OrbitControls(camera, renderer.domElement);
-controls.target.set(0, 0, 0.055);
 controls.addEventListener("change", render);
 
 scene.add(new THREE.HemisphereLight(0xffffff, 0x888888, 2.0));
@@ -71,7 +70,8 @@ scene.add(axes);
 const objectGroup = new THREE.Group();  // the object frame O, placed by the object pose
 const answerGroup = new THREE.Group();  // contacts and P_T-C, in the answer's frame
 const handGroup = new THREE.Group();  // the placed collision geometry, in the answer's frame
-scene.add(objectGroup, answerGroup, handGroup);
+const supportGroup = new THREE.Group();  // the support plane of a box request, in the world
+scene.add(objectGroup, answerGroup, handGroup, supportGroup);
 
 function resize() {
   const { clientWidth: w, clientHeight: h } = sceneBox;
@@ -168,11 +168,14 @@ function drawHand(placement, roles) {
     handGroup.add(dot(sphere.position, sphere.radius, colour));
   }
   linkMaterial.dispose();
+  handGroup.visible = $("show-hand").checked;
 }
 
 // --- inputs and state ------------------------------------------------------------------------
 
-const state = { hand: null, detail: null, map: null, sequence: 0, drawn: 0 };
+const state = {
+  hand: null, detail: null, map: null, mode: "size", marker: null, sequence: 0, drawn: 0,
+};
 
 function number(id) {
   const value = Number($(id).value);
@@ -238,30 +241,11 @@ function postureOf(answer, posture) {
 async function update() {
   const sequence = ++state.sequence;
   sceneBox.dataset.state = "loading";
-  const hand = state.hand;
-  const height = number("height") * MM;
-  const width = number("width") * MM;
-  const pose = objectPose();
-  const posture = $("posture").value;
-  drawObject(height, width, 0.03, pose);
-  drawMapMarker();
-  let answer;
   try {
-    answer = await api("grasp", {
-      height, width, hand, method: $("method").value, object_pose: pose,
-    });
-    const placement = await api(
-      `hands/${encodeURIComponent(hand)}/forward_kinematics`, postureOf(answer, posture),
-    );
-    if (sequence !== state.sequence) return;  // a newer input is on its way
-    const yHalf = contactsHalfY(answer.contacts) + Y_MARGIN;
-    drawObject(height, width, yHalf, pose);
-    drawAnswer(answer);
-    drawHand(placement, rolesOf(state.detail));
-    handGroup.visible = $("show-hand").checked;
-    setMessage(`${answer.valid ? "Grasp" : "Best (not valid) grasp"} for ${mm(height)} × ${mm(width)}`);
-    showFacts(answerFacts(answer));
+    const drawn = await (state.mode === "box" ? showBox : showSize)(sequence);
+    if (!drawn) return;  // a newer input is on its way
     sceneBox.dataset.state = "drawn";
+    sceneBox.dataset.error = "";
   } catch (error) {
     if (sequence !== state.sequence) return;
     clear(answerGroup);
@@ -274,11 +258,120 @@ async function update() {
     if (sequence === state.sequence) {
       state.drawn += 1;
       sceneBox.dataset.drawn = String(state.drawn);
-      sceneBox.dataset.width = String(width);
-      sceneBox.dataset.height = String(height);
+      drawMap();
       render();
     }
   }
+}
+
+async function placeHand(answer, posture) {
+  return api(`hands/${encodeURIComponent(state.hand)}/forward_kinematics`, postureOf(answer, posture));
+}
+
+async function showSize(sequence) {
+  const height = number("height") * MM;
+  const width = number("width") * MM;
+  const pose = objectPose();
+  state.marker = { height, width };
+  sceneBox.dataset.width = String(width);
+  sceneBox.dataset.height = String(height);
+  clear(supportGroup);
+  drawObject(height, width, 0.03, pose);
+  const answer = await api("grasp", {
+    height, width, hand: state.hand, method: $("method").value, object_pose: pose,
+  });
+  const placement = await placeHand(answer, $("posture").value);
+  if (sequence !== state.sequence) return false;
+  drawObject(height, width, contactsHalfY(answer.contacts) + Y_MARGIN, pose);
+  drawAnswer(answer);
+  drawHand(placement, rolesOf(state.detail));
+  setMessage(`${answer.valid ? "Grasp" : "Best (not valid) grasp"} for ${mm(height)} × ${mm(width)}`);
+  showFacts(answerFacts(answer));
+  return true;
+}
+
+function supportOf() {
+  return $("support").checked ? { normal: [0, 0, 1], offset: number("support-z") * MM } : null;
+}
+
+async function showBox(sequence) {
+  const size = ["sx", "sy", "sz"].map((id) => number(id) * MM);
+  const pose = objectPose();
+  const support = supportOf();
+  drawBox(size, pose, support);
+  const body = { box: { size, pose }, hand: state.hand };
+  if (support) body.support = support;
+  const result = await api("grasp/box", body);
+  const select = $("candidate");
+  const chosen = Math.min(Math.max(select.selectedIndex, 0), result.candidates.length - 1);
+  const candidate = result.candidates[chosen];
+  const placement = await placeHand(candidate.answer, $("posture").value);
+  if (sequence !== state.sequence) return false;
+  select.replaceChildren(...result.candidates.map((c) => {
+    const option = document.createElement("option");
+    option.textContent = `#${c.rank}: width along ${c.box_axes.width}, palm on ${c.box_axes.approach_face}, Q ${c.q.toFixed(3)}`;
+    return option;
+  }));
+  select.selectedIndex = chosen;
+  state.marker = { height: candidate.depth, width: candidate.width };
+  drawAnswer(candidate.answer);
+  drawGraspPlane(candidate.answer, size);
+  drawHand(placement, rolesOf(state.detail));
+  setMessage(`Grasp #${candidate.rank} of ${result.count} for a ${size.map((v) => (v * 1000).toFixed(0)).join(" × ")} mm box`);
+  const axes = candidate.box_axes;
+  showFacts([
+    ["box axes", `width along ${axes.width}, palm on ${axes.approach_face}, thumb on ${axes.thumb_face}`],
+    ["depth", mm(candidate.depth)],
+    ["support clearance", candidate.support_clearance === null ? "—" : mm(candidate.support_clearance)],
+    ...answerFacts(candidate.answer),
+  ]);
+  return true;
+}
+
+function drawBox(size, pose, support) {
+  clear(objectGroup);
+  placed(objectGroup, pose);
+  const mesh = new THREE.Mesh(
+    new THREE.BoxGeometry(...size),
+    new THREE.MeshStandardMaterial({ color: 0xe8b04a, transparent: true, opacity: 0.4, depthWrite: false }),
+  );
+  mesh.add(new THREE.LineSegments(
+    new THREE.EdgesGeometry(mesh.geometry), new THREE.LineBasicMaterial({ color: 0x996515 }),
+  ));
+  objectGroup.add(mesh);
+  clear(supportGroup);
+  if (support) {
+    const plane = new THREE.Mesh(
+      new THREE.PlaneGeometry(0.6, 0.6),
+      new THREE.MeshBasicMaterial({
+        color: 0x777777, transparent: true, opacity: 0.25, side: THREE.DoubleSide, depthWrite: false,
+      }),
+    );
+    const normal = new THREE.Vector3().fromArray(support.normal);
+    plane.quaternion.setFromUnitVectors(new THREE.Vector3(0, 0, 1), normal);
+    plane.position.copy(normal.multiplyScalar(support.offset));
+    supportGroup.add(plane);
+  }
+}
+
+function drawGraspPlane(answer, size) {
+  // through the contacts, across the approach (which is O's -z): the answer says both
+  const centre = new THREE.Vector3();
+  const roles = Object.keys(answer.contacts);
+  for (const role of roles) centre.add(new THREE.Vector3().fromArray(answer.contacts[role].point));
+  centre.divideScalar(roles.length);
+  const extent = Math.max(...size) + 0.04;
+  const plane = new THREE.Mesh(
+    new THREE.PlaneGeometry(extent, extent),
+    new THREE.MeshBasicMaterial({
+      color: 0x6a5acd, transparent: true, opacity: 0.15, side: THREE.DoubleSide, depthWrite: false,
+    }),
+  );
+  const up = new THREE.Vector3().fromArray(answer.approach.direction).negate();
+  plane.quaternion.setFromUnitVectors(new THREE.Vector3(0, 0, 1), up);
+  plane.position.copy(centre);
+  plane.name = "grasp-plane";
+  answerGroup.add(plane);
 }
 
 function contactsHalfY(contacts) {
@@ -420,8 +513,8 @@ function drawMapMarker() {
   const { i0, rows, j0, cols, cellW, cellH, plotH, plotW } = mapGeometry(canvas, map);
   const [w0, w1] = [map.widths[j0], map.widths[j0 + cols - 1]];
   const [h0, h1] = [map.heights[i0], map.heights[i0 + rows - 1]];
-  const width = number("width") * MM;
-  const height = number("height") * MM;
+  if (!state.marker) return;
+  const { width, height } = state.marker;
   const x = MAP_PAD.left + cellW / 2 + (w1 > w0 ? (width - w0) / (w1 - w0) : 0) * (plotW - cellW);
   const y = MAP_PAD.top + plotH - cellH / 2 - (h1 > h0 ? (height - h0) / (h1 - h0) : 0) * (plotH - cellH);
   context.strokeStyle = "#000";
@@ -440,6 +533,10 @@ function pickFromMap(event) {
   const j = j0 + Math.floor((px - MAP_PAD.left) / cellW);
   const i = i0 + Math.floor((MAP_PAD.top + plotH - py) / cellH);
   if (i < i0 || j < j0 || i >= i0 + rows || j >= j0 + cols) return;
+  if (state.mode === "box") {
+    $("mode").value = "size";
+    setMode("size");
+  }
   $("height").value = (map.heights[i] * 1000).toFixed(3).replace(/\.?0+$/, "");
   $("width").value = (map.widths[j] * 1000).toFixed(3).replace(/\.?0+$/, "");
   drawMap();
@@ -490,13 +587,20 @@ async function start() {
     return;
   }
   select.value = chosen;
-  for (const key of ["height", "width"]) {
+  for (const key of ["height", "width", "sx", "sy", "sz", "pz", "mode"]) {
     if (params.has(key)) $(key).value = params.get(key);
   }
   select.addEventListener("change", () => selectHand(select.value).catch(fail));
-  for (const id of ["height", "width", "method", "posture", "px", "py", "pz", "roll", "pitch", "yaw"]) {
-    $(id).addEventListener("input", scheduleUpdate);
-  }
+  const inputs = [
+    "height", "width", "method", "posture", "px", "py", "pz", "roll", "pitch", "yaw",
+    "sx", "sy", "sz", "support", "support-z", "candidate",
+  ];
+  for (const id of inputs) $(id).addEventListener("input", scheduleUpdate);
+  $("mode").addEventListener("input", () => {
+    setMode($("mode").value);
+    scheduleUpdate();
+  });
+  setMode($("mode").value);
   $("inputs").addEventListener("submit", (event) => event.preventDefault());
   $("show-hand").addEventListener("change", () => {
     handGroup.visible = $("show-hand").checked;
@@ -505,6 +609,24 @@ async function start() {
   $("map-mode").addEventListener("change", drawMap);
   $("map").addEventListener("click", pickFromMap);
   await selectHand(chosen);
+}
+
+function setMode(mode) {
+  // a box is taken from the active table (POST /grasp/box); its pose is the box centre's
+  state.mode = mode;
+  $("size-inputs").hidden = mode === "box";
+  $("box-inputs").hidden = mode !== "box";
+  $("method").disabled = mode === "box";
+  // look at the box's centre, or at O's origin above the grasp plane
+  const target = mode === "box"
+    ? new THREE.Vector3(number("px") * MM, number("py") * MM, number("pz") * MM)
+    : new THREE.Vector3(0, 0, 0.055);
+  controls.target.copy(target);
+  camera.position.copy(target).add(CAMERA_OFFSET.clone().multiplyScalar(mode === "box" ? 1.2 : 1));
+  controls.update();
+  $("pose-legend").textContent = mode === "box"
+    ? "Box pose in the world (its centre and axes)"
+    : "Object pose in the world (O at the grasp plane)";
 }
 
 function fail(error) {
