@@ -17,8 +17,9 @@ those whose hand crosses the support plane in the grasp posture or in the pre-gr
 anywhere on the approach (checked at both ends of the straight approach, where the distance to
 a plane is extreme). Ranking: Q (to 1e-3), then the deeper grasp (more of the box in the hand),
 then the larger clearance above the support plane, then the enumeration order; one depth per
-frame. The postures and the support are evaluated in that order, a chunk at a time, until
-enough candidates pass. The box's 180° symmetries map the four sign choices of one (width
+frame. Without a support plane only the answered candidates' postures are computed; with one,
+the postures and clearances are evaluated in rank order, a chunk at a time and only for
+frames (or symmetry classes) still without a grasp, until enough candidates pass. The box's 180° symmetries map the four sign choices of one (width
 axis, approach axis) onto each other (the same Q, mirrored hands): ``dedupe`` keeps the best.
 """
 
@@ -34,7 +35,7 @@ from service.core.answer import GraspAnswer, Pose
 from service.core.grasp import Refusal, invalid_reason, row_answer
 from service.core.hand_model import Execution
 from service.core.kinematics import collision_geometry
-from service.core.postures import Postures, many_postures
+from service.core.postures import PostureBatch, Postures, many_postures
 from service.core.tables import GraspTable, table_configurations
 
 AXES = "xyz"
@@ -83,10 +84,6 @@ class BoxRefusal:
     message: str
 
 
-def _q_rank(q: Any) -> int:
-    return round(float(q) / Q_TIE)
-
-
 def _face(axis: int, sign: int) -> str:
     return f"{'+' if sign > 0 else '-'}{AXES[axis]}"
 
@@ -108,14 +105,25 @@ def _frames() -> list[tuple[int, int, int, int, np.ndarray]]:
 
 
 FRAMES = _frames()
+# The six (width axis, approach axis) pairs; the four frames of a pair share their sizes.
+PAIRS = tuple((i, j) for i in range(3) for j in range(3) if j != i)
+_PAIR_WIDTH = np.array([i for i, _ in PAIRS])
+_PAIR_APPROACH = np.array([j for _, j in PAIRS])
+_PAIR_ALONG = 3 - _PAIR_WIDTH - _PAIR_APPROACH  # the third axis: O's y
+_FRAME_PAIR = np.array([PAIRS.index((f[0], f[1])) for f in FRAMES])
+_FRAME_AXES = np.stack([f[4] for f in FRAMES])  # O's axes in the box frame, (24, 3, 3)
+_SPREAD = np.linspace(0.0, 1.0, DEPTHS)
 
 
-def _depths(table: GraspTable, extent: float, min_below: float) -> np.ndarray:
+def _depth_grid(table: GraspTable, size: np.ndarray, min_below: float) -> tuple[Any, Any]:
+    """Per pair, the ``DEPTHS`` depths from the grid's lowest height to the box's extent
+    along the approach less ``min_below`` (6, DEPTHS), and which exist: none where that
+    range is empty, one where it is a point."""
     h0, h1, _ = table.grid["height"]
-    top = min(extent - min_below, h1)
-    if top < h0:
-        return np.empty(0)
-    return np.unique(np.linspace(h0, top, DEPTHS))
+    span = np.minimum(size[_PAIR_APPROACH] - min_below, h1) - h0
+    depth = h0 + np.maximum(span, 0.0)[:, None] * _SPREAD
+    exists = (span >= 0.0)[:, None] & ((span > 0.0)[:, None] | (np.arange(DEPTHS) == 0))
+    return depth, exists
 
 
 def _lowest_above(geometry: Any, normal: np.ndarray, offset: np.ndarray) -> np.ndarray:
@@ -133,27 +141,34 @@ def _clearance(
     model: Any,
     support: Support,
     rows: np.ndarray,
-    postures: Any,
+    postures: PostureBatch,
     world_rot: np.ndarray,
     world_pos: np.ndarray,
 ) -> np.ndarray:
     """The hand's least height above the support plane per candidate: in the grasp posture,
     and in the pre-grasp posture at both ends of the approach (the distance to a plane is
-    linear along it)."""
+    linear along it, and the approach moves the pre-grasp hand rigidly: its far end is the
+    near end's distance plus the plane normal's share of the move)."""
     n = rows.shape[0]
     normal = np.einsum("nji,j->ni", world_rot, support.normal)  # the plane in each O
     offset = support.offset - world_pos @ support.normal
     wrist_rot = rows[:, ik.WROT : ik.WROT + 9].reshape(n, 3, 3)
     wrist_pos = rows[:, ik.WPOS : ik.WPOS + 3]
-    low = np.full(n, np.inf)
-    for q_joints, at in (
-        (postures.grasp, wrist_pos),
-        (postures.pregrasp, wrist_pos),
-        (postures.pregrasp, postures.pregrasp_wrist_position),
-    ):
-        geometry = collision_geometry(model, q_joints, wrist_rot, at)
-        low = np.minimum(low, _lowest_above(geometry, normal, offset))
-    return low
+    both = np.concatenate([postures.grasp, postures.pregrasp])
+    geometry = collision_geometry(
+        model, both, np.concatenate([wrist_rot, wrist_rot]), np.concatenate([wrist_pos, wrist_pos])
+    )
+    low = _lowest_above(geometry, np.concatenate([normal, normal]), np.concatenate([offset] * 2))
+    moved = np.einsum("ni,ni->n", normal, postures.pregrasp_wrist_position - wrist_pos)
+    return np.minimum(np.minimum(low[:n], low[n:]), low[n:] + moved)
+
+
+def _placement(box: Box, frames: np.ndarray, depths: np.ndarray) -> tuple[Any, Any]:
+    """World from O for candidates of ``frames`` (N,) at ``depths`` (N,): O's origin on the
+    box's axis, the depth below the approached face (O's +z in the box)."""
+    world_rot = box.rot @ _FRAME_AXES[frames]
+    below_face = 0.5 * box.size[_PAIR_APPROACH[_FRAME_PAIR[frames]]] - depths
+    return world_rot, box.centre + world_rot[:, :, 2] * below_face[:, None]
 
 
 def box_grasps(
@@ -170,120 +185,139 @@ def box_grasps(
     ``max_candidates``, each a full answer in the box's world frame."""
     model = table.model
     used = model.execution if execution is None else execution
-    frames = FRAMES
-    # One table pass over every (depth, width) of every (width axis, approach axis).
-    pairs: dict[tuple[int, int], np.ndarray] = {}
-    heights: list[float] = []
-    widths: list[float] = []
-    for i in range(3):
-        for j in range(3):
-            if j != i:
-                depths = _depths(table, float(box.size[j]), min_below)
-                pairs[(i, j)] = np.arange(len(heights), len(heights) + depths.size)
-                heights += depths.tolist()
-                widths += [float(box.size[i])] * depths.size
-    if not heights:
+    # One table pass over every (depth, width) of the six pairs: size k = pair · DEPTHS + d.
+    depth, exists = _depth_grid(table, box.size, min_below)
+    if not exists.any():
         return BoxRefusal(
             f"the box {_mm(box.size)} is too thin: no face leaves {_m(min_below)} below a "
             f"grasp plane at the table's lowest height {_m(table.grid['height'][0])}",
         )
-    h, w = np.asarray(heights), np.asarray(widths)
-    where = table.locate_many(h, w)
+    h = depth.ravel()
+    w = np.repeat(box.size[_PAIR_WIDTH], DEPTHS)
+    sel = np.flatnonzero(exists.ravel())
+    where = table.locate_many(h[sel], w[sel])
     go = where.in_grid & where.feasible & (where.region >= 0)
     rows = np.full((h.size, table.row_size), np.nan)
     valid = np.zeros(h.size, dtype=bool)
+    region = np.full(h.size, -1)
+    region[sel] = where.region
     if go.any():
         # The surfaces' rows alone: a size they miss (4% off the grid) costs a climb of up to
         # a millisecond, and the other depths of its frame remain.
-        configs, _ = table_configurations(table, h[go], w[go], refine=False)
-        rows[go] = configs.rows
-        valid[go] = configs.valid
-    q = np.where(valid, rows[:, ik.QUAL], -1.0)
-    # Every valid (frame, depth): the support and the faces decide between depths too (the
-    # deepest grasp may take the fingertips through the table).
-    chosen: list[tuple[Any, int]] = []
-    frame_of: list[int] = []
-    for index, f in enumerate(frames):
-        for k in pairs[(f[0], f[1])].tolist():
-            if valid[k]:
-                chosen.append((f, k))
-                frame_of.append(index)
-    if not chosen:
-        return BoxRefusal(_shortfall(model, table, box, rows, h, w, where))
-    k_row = np.array([k for _, k in chosen])
-    grasp_rows = rows[k_row]
-    axes = np.stack([f[4] for f, _ in chosen])  # O in the box frame, (n, 3, 3)
-    world_rot = box.rot @ axes  # world from O
-    approach = np.array([f[1] for f, _ in chosen])
-    # O's origin: on the box's axis, the depth below the approached face (O's +z in the box).
-    below_face = 0.5 * box.size[approach] - h[k_row]
-    world_pos = box.centre + (world_rot[:, :, 2] * below_face[:, None])
+        configs, _ = table_configurations(table, h[sel[go]], w[sel[go]], refine=False)
+        rows[sel[go]] = configs.rows
+        valid[sel[go]] = configs.valid
+    if not valid.any():
+        return BoxRefusal(_shortfall(model, table, box, rows[sel], h[sel], w[sel], where))
     # Fingertips on the faces: the contacts' O y within the box's third edge.
-    along = np.array([box.size[3 - f[0] - f[1]] for f, _ in chosen])
-    contact_y = grasp_rows[:, ik.CONT + 1 : ik.CONT + 12 : 3]
-    on_faces = (np.abs(contact_y) <= 0.5 * along[:, None] + 1e-12).all(axis=1)
+    along = np.repeat(box.size[_PAIR_ALONG], DEPTHS)
+    contact_y = rows[:, ik.CONT + 1 : ik.CONT + 12 : 3]
+    on_faces = valid & (np.abs(contact_y) <= 0.5 * along[:, None] + 1e-12).all(axis=1)
     if not on_faces.any():
         why = "every graspable way puts a fingertip beyond the box's edge"
         return BoxRefusal(f"the box {_mm(box.size)} cannot be grasped: {why}")
-    # In rank order (Q, then depth; the support clearance only breaks ties within those), the
-    # postures and the support are evaluated a chunk of groups at a time, until enough pass.
-    groups: dict[tuple[int, float], list[int]] = {}
-    for c in np.flatnonzero(on_faces).tolist():
-        groups.setdefault((-_q_rank(q[k_row[c]]), -float(h[k_row[c]])), []).append(c)
-    ordered = [groups[key] for key in sorted(groups)]
-    clearance = np.full(len(chosen), -np.inf)
-    found: dict[int, Postures] = {}
-    seen: set[Any] = set()
-    ranked: list[int] = []
-    start = 0
-    while start < len(ordered) and len(ranked) < max_candidates:
-        stop = start
-        batch: list[int] = []
-        while stop < len(ordered) and len(batch) < CHUNK:
-            batch += ordered[stop]
-            stop += 1
-        idx = np.array(batch)
-        postures = many_postures(model, grasp_rows[idx], h[k_row[idx]], w[k_row[idx]], used)
-        clearance[idx] = (
-            np.inf if support is None
-            else _clearance(model, support, grasp_rows[idx], postures, world_rot[idx],
-                            world_pos[idx])
-        )  # fmt: skip
-        place = {c: n for n, c in enumerate(batch)}
-        for group in ordered[start:stop]:  # one depth per frame, one frame per symmetry class
-            for c in sorted(group, key=lambda c: (-clearance[c], c)):
-                key = (chosen[c][0][0], chosen[c][0][1]) if dedupe else frame_of[c]
-                if clearance[c] >= 0.0 and key not in seen:
-                    seen.add(key)
-                    ranked.append(c)
-                    found[c] = postures[place[c]]
-        start = stop
-    if not ranked:
-        why = (
-            "every graspable way takes the hand through the support plane (the best "
-            f"clearance is {_m(float(clearance.max()))})"
-        )
-        return BoxRefusal(f"the box {_mm(box.size)} cannot be grasped: {why}")
+    # Candidates c = frame · DEPTHS + d (the enumeration order), each of size k; in rank order
+    # (Q, then depth; the support clearance breaks ties within those, then c).
+    size_of = (_FRAME_PAIR[:, None] * DEPTHS + np.arange(DEPTHS)).ravel()
+    cand = np.flatnonzero(on_faces[size_of])
+    k_of = size_of[cand]
+    q_rank = np.rint(rows[k_of, ik.QUAL] / Q_TIE).astype(np.int64)
+    order = np.lexsort((cand, -h[k_of], -q_rank))
+    cand, k_of, q_rank = cand[order], k_of[order], q_rank[order]
+    frame = cand // DEPTHS
+    key = _FRAME_PAIR[frame] if dedupe else frame  # one grasp per symmetry class, or per frame
+    found: list[tuple[int, float, Postures]] | BoxRefusal
+    if support is None:
+        # every candidate clears: the first of each key in rank order is its grasp
+        _, first = np.unique(key, return_index=True)
+        picked = np.sort(first)[:max_candidates]
+        clearance = np.full(picked.size, np.inf)
+        postures = many_postures(model, rows[k_of[picked]], h[k_of[picked]], w[k_of[picked]], used)
+        found = [(p, float(clearance[n]), postures[n]) for n, p in enumerate(picked.tolist())]
+    else:
+        found = _cleared(model, support, box, rows, h, w, used, k_of, q_rank, frame, key,
+                         max_candidates)  # fmt: skip
+        if isinstance(found, BoxRefusal):
+            return found
+    found = found[:max_candidates]
+    at = np.array([p for p, _, _ in found])
+    world_rot, world_pos = _placement(box, frame[at], h[k_of[at]])
     out = []
-    for rank, c in enumerate(ranked[:max_candidates], start=1):
-        (i, j, sz, sx, _), k = chosen[c]
-        pose = Pose(tuple(world_rot[c].ravel().tolist()), tuple(world_pos[c].tolist()))  # type: ignore[arg-type]
+    for rank, (p, gap, posture) in enumerate(found, start=1):
+        k, f = int(k_of[p]), int(frame[p])
+        i, j, sz, sx, _ = FRAMES[f]
+        rot, pos = world_rot[rank - 1].ravel().tolist(), world_pos[rank - 1].tolist()
+        pose = Pose(tuple(rot), tuple(pos))  # type: ignore[arg-type]
         answer = row_answer(
-            model, grasp_rows[c].tolist(), float(h[k]), float(w[k]), method="table",
-            table_version=table.version, region=int(where.region[k]), pose=pose,
-            execution=used, physics=table.region_physics(int(where.region[k]), used),
-            postures=found[c],
+            model, rows[k].tolist(), float(h[k]), float(w[k]), method="table",
+            table_version=table.version, region=int(region[k]), pose=pose, execution=used,
+            physics=table.region_physics(int(region[k]), used), postures=posture,
         )  # fmt: skip
         assert not isinstance(answer, Refusal)  # the row is valid
         out.append(
             BoxGrasp(
                 rank=rank, width_axis=AXES[i], approach_face=_face(j, sz),
                 thumb_face=_face(i, -sx), depth=float(h[k]), width=float(w[k]),
-                support_clearance=None if support is None else float(clearance[c]),
-                answer=answer,
+                support_clearance=None if support is None else float(gap), answer=answer,
             )
         )  # fmt: skip
     return out
+
+
+def _cleared(
+    model: Any,
+    support: Support,
+    box: Box,
+    rows: np.ndarray,
+    h: np.ndarray,
+    w: np.ndarray,
+    used: Execution,
+    k_of: np.ndarray,
+    q_rank: np.ndarray,
+    frame: np.ndarray,
+    key: np.ndarray,
+    max_candidates: int,
+) -> list[tuple[int, float, Postures]] | BoxRefusal:
+    """The first candidate of each key (in rank order) whose hand stays above ``support``:
+    (position in rank order, clearance, postures). Ties of Q and depth rank by clearance.
+    The postures and clearances are evaluated a chunk of (Q, depth) groups at a time, only
+    for keys still without a grasp, until ``max_candidates`` keys have one."""
+    change = (q_rank[1:] != q_rank[:-1]) | (h[k_of[1:]] != h[k_of[:-1]])
+    group_start = [*np.flatnonzero(np.r_[True, change]).tolist(), k_of.size]
+    clearance = np.full(k_of.size, -np.inf)
+    postures: dict[int, Postures] = {}
+    done: set[int] = set()
+    found: list[tuple[int, float, Postures]] = []
+    keys = key.tolist()
+    g = 0
+    n_groups = len(group_start) - 1
+    while g < n_groups and len(found) < max_candidates:
+        stop, batch = g, list[int]()
+        while stop < n_groups and len(batch) < CHUNK:
+            batch += [p for p in range(group_start[stop], group_start[stop + 1])
+                      if keys[p] not in done]  # fmt: skip
+            stop += 1
+        if batch:
+            idx = np.array(batch)
+            ks = k_of[idx]
+            evaluated = many_postures(model, rows[ks], h[ks], w[ks], used)
+            world_rot, world_pos = _placement(box, frame[idx], h[ks])
+            clearance[idx] = _clearance(model, support, rows[ks], evaluated, world_rot, world_pos)
+            postures.update((p, evaluated[n]) for n, p in enumerate(batch))
+        for group in range(g, stop):
+            members = range(group_start[group], group_start[group + 1])
+            for p in sorted(members, key=lambda p: (-clearance[p], p)):
+                if keys[p] not in done and clearance[p] >= 0.0:
+                    done.add(keys[p])
+                    found.append((p, float(clearance[p]), postures[p]))
+        g = stop
+    if not found:
+        why = (
+            "every graspable way takes the hand through the support plane (the best "
+            f"clearance is {_m(float(clearance.max()))})"
+        )
+        return BoxRefusal(f"the box {_mm(box.size)} cannot be grasped: {why}")
+    return found
 
 
 def _m(x: float) -> str:
