@@ -19,8 +19,10 @@ a plane is extreme). Ranking: Q (to 1e-3), then the deeper grasp (more of the bo
 then the larger clearance above the support plane, then the enumeration order; one depth per
 frame. Without a support plane only the answered candidates' postures are computed; with one,
 the postures and clearances are evaluated in rank order, a chunk at a time and only for
-frames (or symmetry classes) still without a grasp, until enough candidates pass. The box's 180° symmetries map the four sign choices of one (width
-axis, approach axis) onto each other (the same Q, mirrored hands): ``dedupe`` keeps the best.
+frames (or symmetry classes) still without a grasp, until enough candidates pass. The box's
+180° symmetries map the four sign choices of one (width axis, approach axis) onto each other
+(the same Q, mirrored hands): ``dedupe`` keeps the best; clearances within
+``CLEARANCE_TIE`` tie, so round-off never picks between mirror images.
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ AXES = "xyz"
 DEPTHS = 8  # depths tried per (width axis, approach axis)
 MIN_BELOW = 0.01  # m of box below the grasp plane (docs/physics.md: contacts off the edges)
 Q_TIE = 1e-3  # Q values closer than this rank by the tie-breaks
+CLEARANCE_TIE = 1e-9  # m: support clearances closer than this tie (and rank by enumeration)
 CHUNK = 16  # candidates whose postures and support are evaluated together, in rank order
 
 
@@ -112,7 +115,6 @@ _PAIR_APPROACH = np.array([j for _, j in PAIRS])
 _PAIR_ALONG = 3 - _PAIR_WIDTH - _PAIR_APPROACH  # the third axis: O's y
 _FRAME_PAIR = np.array([PAIRS.index((f[0], f[1])) for f in FRAMES])
 _FRAME_AXES = np.stack([f[4] for f in FRAMES])  # O's axes in the box frame, (24, 3, 3)
-_SPREAD = np.linspace(0.0, 1.0, DEPTHS)
 
 
 def _depth_grid(table: GraspTable, size: np.ndarray, min_below: float) -> tuple[Any, Any]:
@@ -120,8 +122,9 @@ def _depth_grid(table: GraspTable, size: np.ndarray, min_below: float) -> tuple[
     along the approach less ``min_below`` (6, DEPTHS), and which exist: none where that
     range is empty, one where it is a point."""
     h0, h1, _ = table.grid["height"]
-    span = np.minimum(size[_PAIR_APPROACH] - min_below, h1) - h0
-    depth = h0 + np.maximum(span, 0.0)[:, None] * _SPREAD
+    top = np.minimum(size[_PAIR_APPROACH] - min_below, h1)
+    span = top - h0
+    depth = np.linspace(np.full(top.shape, h0), np.maximum(top, h0), DEPTHS, axis=1)
     exists = (span >= 0.0)[:, None] & ((span > 0.0)[:, None] | (np.arange(DEPTHS) == 0))
     return depth, exists
 
@@ -304,9 +307,11 @@ def _cleared(
             world_rot, world_pos = _placement(box, frame[idx], h[ks])
             clearance[idx] = _clearance(model, support, rows[ks], evaluated, world_rot, world_pos)
             postures.update((p, evaluated[n]) for n, p in enumerate(batch))
+        # mirrored frames clear the plane equally but for round-off: that must not decide
+        tie = np.round(clearance / CLEARANCE_TIE)
         for group in range(g, stop):
             members = range(group_start[group], group_start[group + 1])
-            for p in sorted(members, key=lambda p: (-clearance[p], p)):
+            for p in sorted(members, key=lambda p: (-tie[p], p)):
                 if keys[p] not in done and clearance[p] >= 0.0:
                     done.add(keys[p])
                     found.append((p, float(clearance[p]), postures[p]))

@@ -266,3 +266,12 @@ def test_three_js_is_vendored_with_its_licence_and_pinned_version() -> None:
     assert "MIT License" in (VIEWER_DIR / "three" / "LICENSE").read_text()
     listed = set(re.findall(r"`(three/[\w.]+)`", readme))
     assert listed == {f"three/{p.name}" for p in (VIEWER_DIR / "three").iterdir()}
+
+
+def test_the_map_is_gzipped_on_request_and_the_same_either_way(shared_client: TestClient) -> None:
+    plain = shared_client.get("/tables/1/map", headers={"Accept-Encoding": "identity"})
+    assert "content-encoding" not in plain.headers
+    zipped = shared_client.get("/tables/1/map", headers={"Accept-Encoding": "gzip"})
+    assert zipped.headers["content-encoding"] == "gzip"
+    assert zipped.json() == plain.json()  # httpx decodes it
+    assert int(zipped.headers["content-length"]) < len(plain.content)

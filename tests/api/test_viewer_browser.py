@@ -3,7 +3,8 @@
 WebGL there is software rendering (``--enable-unsafe-swiftshader``). One browser page for the
 module, used in order: it loads with no request outside the server and no console error, the
 hand is drawn, changing the width changes the drawing, a click on the map picks that size, a
-box shows its ranked grasps, and an ungraspable size shows the API's reason. Skips without Chromium or Playwright.
+box shows its ranked grasps, a late answer for an earlier choice of hand is dropped, and an
+ungraspable size shows the API's reason. Skips without Chromium or Playwright.
 """
 
 from __future__ import annotations
@@ -85,6 +86,14 @@ class Page:
         png = self.page.locator("#scene canvas").screenshot()
         return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=np.int16)
 
+    def hand_mask(self) -> np.ndarray:
+        """The pixels the hand covers: what changes when "show the hand" is unticked."""
+        shown = self.scene_pixels()
+        self.page.uncheck("#show-hand")
+        hidden = self.scene_pixels()
+        self.page.check("#show-hand")
+        return np.asarray(np.abs(shown - hidden).sum(axis=-1) > 30)
+
     def fact(self, name: str) -> str:
         return str(self.page.locator(f'#facts dd[data-fact="{name}"]').inner_text())
 
@@ -100,13 +109,6 @@ def viewer(chromium: str, server: str) -> Iterator[Page]:
             yield page
         finally:
             browser.close()
-
-
-def _hand_pixels(pixels: np.ndarray) -> float:
-    """The fraction of the picture in the links' steel blue (shaded), not the background's
-    grey, the object's sand or the fingertips' role colours."""
-    r, g, b = pixels[..., 0], pixels[..., 1], pixels[..., 2]
-    return float(((b - r > 40) & (b - g > 15)).mean())
 
 
 def _api(server: str, body: dict[str, Any]) -> httpx.Response:
@@ -126,7 +128,7 @@ def test_the_page_loads_from_the_server_alone_without_errors(viewer: Page) -> No
 def test_the_hand_is_drawn_with_the_answers_figures(viewer: Page, server: str) -> None:
     pixels = viewer.scene_pixels()
     assert (np.abs(pixels - BACKGROUND).sum(axis=-1) > 30).mean() > 0.05, "a blank picture"
-    assert _hand_pixels(pixels) > 0.01, "no hand in the picture"
+    assert viewer.hand_mask().mean() > 0.02, "no hand in the picture"
     answer = _api(server, {"height": 0.03, "width": 0.05}).json()
     assert viewer.fact("Q") == f"{answer['quality']['q']:.4f}"
     assert viewer.fact("region") == str(answer["region"])
@@ -134,10 +136,10 @@ def test_the_hand_is_drawn_with_the_answers_figures(viewer: Page, server: str) -
 
 
 def test_changing_the_width_changes_the_drawing(viewer: Page, server: str) -> None:
-    before = viewer.scene_pixels()
+    before = viewer.hand_mask()
     assert viewer.set_input("#width", "60") == "drawn"
-    after = viewer.scene_pixels()
-    changed = (np.abs(after - before).sum(axis=-1) > 30).mean()
+    after = viewer.hand_mask()
+    changed = (before ^ after).mean()  # the hand itself moved, not just the object
     assert changed > 0.005, f"only {changed:.2%} of the picture changed"
     answer = _api(server, {"height": 0.03, "width": 0.06}).json()
     assert viewer.fact("Q") == f"{answer['quality']['q']:.4f}"
@@ -186,10 +188,32 @@ def test_a_box_shows_its_ranked_grasps(viewer: Page, server: str) -> None:
         candidate = result["candidates"][n]
         assert viewer.fact("Q") == f"{candidate['q']:.4f}"
         assert viewer.fact("depth") == f"{1000 * candidate['depth']:.1f} mm"
-    assert _hand_pixels(viewer.scene_pixels()) > 0.01
+    assert viewer.hand_mask().mean() > 0.01
     before = viewer.count()
     viewer.page.select_option("#mode", "size")
     assert viewer.drawn(before) == "drawn"
+
+
+def test_the_last_hand_chosen_wins_whatever_answers_last(viewer: Page) -> None:
+    held: list[Any] = []  # the request for leap_right's detail, answered only at the end
+    viewer.page.route("**/hands/leap_right", held.append)
+    try:
+        viewer.page.select_option("#hand", "leap_right")
+        viewer.page.wait_for_timeout(300)  # Playwright hands the route over meanwhile
+        assert len(held) == 1
+        before = viewer.count()
+        viewer.page.select_option("#hand", "allegro_right")
+        assert viewer.drawn(before) == "drawn"
+        drawn = viewer.count()
+        held[0].continue_()
+        viewer.page.wait_for_timeout(500)
+    finally:
+        viewer.page.unroute("**/hands/leap_right")
+    assert viewer.count() == drawn, "the late answer for the other hand was drawn"
+    assert viewer.page.input_value("#hand") == "allegro_right"
+    assert viewer.page.locator("#map-note").inner_text().startswith("Table set 1:")
+    assert viewer.page.locator("#message").inner_text().startswith("Grasp for")
+    assert viewer.problems == []
 
 
 def test_an_ungraspable_size_shows_its_reason_and_no_hand(viewer: Page, server: str) -> None:
@@ -201,7 +225,7 @@ def test_an_ungraspable_size_shows_its_reason_and_no_hand(viewer: Page, server: 
     message = viewer.page.locator("#message")
     assert message.inner_text() == f"{error['error']}: {error['message']}"
     assert "error" in str(message.get_attribute("class"))
-    assert _hand_pixels(viewer.scene_pixels()) < 0.001  # the object alone
+    assert viewer.hand_mask().mean() < 0.001  # the object alone
     # the one console line: Chromium's own note of the 422 answer, not a script error
     assert viewer.problems == [
         "console error: Failed to load resource: the server responded with a status of 422 "

@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-import math
 from typing import Annotated, Any
 
-import numpy as np
 from fastapi import APIRouter, Path, Query, Request
+from starlette.responses import Response
 
 from service.api.deps import SessionDep
 from service.api.errors import ApiError, error_responses
 from service.api.schemas import RegionOut, SamplePage, TableSetDetail, TableSetSummary
+from service.api.table_map import map_response
 from service.api.view_schemas import TableMap
 from service.store import repository
 from service.store.models import Sample, TableSet
@@ -139,51 +139,11 @@ def get_samples(
     }
 
 
-MAP_COLUMNS = ("i", "j", "height", "width", "feasible", "region", "q", "q_table", "table_valid")
-
-
-def _grid(values: list[Any], i: list[int], j: list[int], shape: tuple[int, int], fill: Any) -> Any:
-    """``values`` of the samples at (``i``, ``j``) as rows of a (heights, widths) grid; NaN and
-    cells without a sample are ``fill``."""
-    cells = [[fill] * shape[1] for _ in range(shape[0])]
-    for a, b, v in zip(i, j, values, strict=True):
-        cells[a][b] = fill if isinstance(v, float) and not math.isfinite(v) else v
-    return cells
-
-
 @router.get("/{version}/map", response_model=TableMap, responses=error_responses(404, 422))
-def get_map(version: Version, session: SessionDep) -> dict[str, Any]:
+def get_map(version: Version, session: SessionDep, request: Request) -> Response:
     """Every sample on the [height, width] grid, with the build's physics checks: what the
-    viewer's map draws (regions as the paper's Fig. 8, Q as its Fig. 9)."""
+    viewer's map draws (regions as the paper's Fig. 8, Q as its Fig. 9). Gzipped when the
+    client accepts it (a 1 mm grid is 1.2 MB of JSON, 60 kB gzipped)."""
     table_set = repository.get_table_set(session, version)
-    columns = repository.load_sample_columns(session, version, MAP_COLUMNS)
-    i, j = columns["i"], columns["j"]
-    shape = (int(i.max()) + 1, int(j.max()) + 1) if i.size else (0, 0)
-    heights = np.zeros(shape[0])
-    widths = np.zeros(shape[1])
-    heights[i] = columns["height"]
-    widths[j] = columns["width"]
-    at = (i.tolist(), j.tolist(), shape)
-    regions = [None if r < 0 else r for r in columns["region"].tolist()]
-    return {
-        "version": table_set.version,
-        "hand": table_set.hand,
-        "heights": heights.tolist(),
-        "widths": widths.tolist(),
-        "feasible": _grid(columns["feasible"].tolist(), *at, False),
-        "region": _grid(regions, *at, None),
-        "q": _grid(columns["q"].tolist(), *at, None),
-        "q_table": _grid(columns["q_table"].tolist(), *at, None),
-        "table_valid": _grid(columns["table_valid"].tolist(), *at, False),
-        "physics": [
-            {
-                "i": c.i,
-                "j": c.j,
-                "height": c.height,
-                "width": c.width,
-                "held": c.held and c.static_ok,
-                "reason": c.reason,
-            }
-            for c in repository.load_physics_checks(session, version)
-        ],
-    }
+    gzipped = "gzip" in request.headers.get("accept-encoding", "").lower()
+    return map_response(session, table_set, gzipped)

@@ -174,7 +174,8 @@ function drawHand(placement, roles) {
 // --- inputs and state ------------------------------------------------------------------------
 
 const state = {
-  hand: null, detail: null, map: null, mode: "size", marker: null, sequence: 0, drawn: 0,
+  hand: null, detail: null, map: null, mode: "size", marker: null,
+  sequence: 0, handSequence: 0, drawn: 0,
 };
 
 function number(id) {
@@ -250,6 +251,8 @@ async function update() {
     if (sequence !== state.sequence) return;
     clear(answerGroup);
     clear(handGroup);
+    $("candidate").replaceChildren();
+    state.marker = null;
     setMessage(error.code ? `${error.code}: ${error.message}` : error.message, true);
     showFacts([]);
     sceneBox.dataset.state = "refused";
@@ -264,8 +267,8 @@ async function update() {
   }
 }
 
-async function placeHand(answer, posture) {
-  return api(`hands/${encodeURIComponent(state.hand)}/forward_kinematics`, postureOf(answer, posture));
+async function placeHand(hand, answer, posture) {
+  return api(`hands/${encodeURIComponent(hand)}/forward_kinematics`, postureOf(answer, posture));
 }
 
 async function showSize(sequence) {
@@ -277,14 +280,16 @@ async function showSize(sequence) {
   sceneBox.dataset.height = String(height);
   clear(supportGroup);
   drawObject(height, width, 0.03, pose);
+  const { hand, detail } = state;  // the hand of this drawing, whatever is chosen meanwhile
   const answer = await api("grasp", {
-    height, width, hand: state.hand, method: $("method").value, object_pose: pose,
+    height, width, hand, method: $("method").value, object_pose: pose,
   });
-  const placement = await placeHand(answer, $("posture").value);
+  if (sequence !== state.sequence) return false;
+  const placement = await placeHand(hand, answer, $("posture").value);
   if (sequence !== state.sequence) return false;
   drawObject(height, width, contactsHalfY(answer.contacts) + Y_MARGIN, pose);
   drawAnswer(answer);
-  drawHand(placement, rolesOf(state.detail));
+  drawHand(placement, rolesOf(detail));
   setMessage(`${answer.valid ? "Grasp" : "Best (not valid) grasp"} for ${mm(height)} × ${mm(width)}`);
   showFacts(answerFacts(answer));
   return true;
@@ -299,13 +304,15 @@ async function showBox(sequence) {
   const pose = objectPose();
   const support = supportOf();
   drawBox(size, pose, support);
-  const body = { box: { size, pose }, hand: state.hand };
+  const { hand, detail } = state;
+  const body = { box: { size, pose }, hand };
   if (support) body.support = support;
   const result = await api("grasp/box", body);
+  if (sequence !== state.sequence) return false;
   const select = $("candidate");
   const chosen = Math.min(Math.max(select.selectedIndex, 0), result.candidates.length - 1);
   const candidate = result.candidates[chosen];
-  const placement = await placeHand(candidate.answer, $("posture").value);
+  const placement = await placeHand(hand, candidate.answer, $("posture").value);
   if (sequence !== state.sequence) return false;
   select.replaceChildren(...result.candidates.map((c) => {
     const option = document.createElement("option");
@@ -316,7 +323,7 @@ async function showBox(sequence) {
   state.marker = { height: candidate.depth, width: candidate.width };
   drawAnswer(candidate.answer);
   drawGraspPlane(candidate.answer, size);
-  drawHand(placement, rolesOf(state.detail));
+  drawHand(placement, rolesOf(detail));
   setMessage(`Grasp #${candidate.rank} of ${result.count} for a ${size.map((v) => (v * 1000).toFixed(0)).join(" × ")} mm box`);
   const axes = candidate.box_axes;
   showFacts([
@@ -451,6 +458,13 @@ function drawMap() {
   canvas.dataset.plot = [MAP_PAD.left, MAP_PAD.top, plotW, plotH].join(",");
   canvas.dataset.cells = [i0, rows, j0, cols].join(",");
   const qKey = mode === "q" ? "q" : "q_table";
+  const shown = (i, j) => map[qKey][i][j] !== null && (mode === "q" ? map.feasible[i][j] : map.table_valid[i][j]);
+  // the colour scale spans the Q values shown (the paper's Q is far below 1 on most hands)
+  let [qLow, qHigh] = [Infinity, -Infinity];
+  map[qKey].forEach((row, i) => row.forEach((value, j) => {
+    if (shown(i, j)) { qLow = Math.min(qLow, value); qHigh = Math.max(qHigh, value); }
+  }));
+  const qScale = (value) => (qHigh > qLow ? (value - qLow) / (qHigh - qLow) : 1);
   for (let i = i0; i < i0 + rows; i++) {
     for (let j = j0; j < j0 + cols; j++) {
       let rgb = [235, 235, 235];  // infeasible: no valid grasp of that size
@@ -458,8 +472,8 @@ function drawMap() {
         if (map.region[i][j] !== null) rgb = regionColour(map.region[i][j]);
       } else if (mode === "held") {
         if (map.feasible[i][j]) rgb = [205, 205, 205];
-      } else if (map[qKey][i][j] !== null && (mode === "q" ? map.feasible[i][j] : map.table_valid[i][j])) {
-        rgb = viridis(map[qKey][i][j]);
+      } else if (shown(i, j)) {
+        rgb = viridis(qScale(map[qKey][i][j]));
       }
       context.fillStyle = `rgb(${rgb.join(",")})`;
       // heights up, widths to the right, as the paper's figures
@@ -480,6 +494,11 @@ function drawMap() {
   }
   context.fillStyle = "#333";
   context.font = "11px system-ui, sans-serif";
+  if ((mode === "q" || mode === "q_table") && qHigh >= qLow) {
+    context.textAlign = "right";
+    context.fillText(`Q ${qLow.toFixed(3)} (dark) to ${qHigh.toFixed(3)} (bright)`, canvas.width - MAP_PAD.right - 2, MAP_PAD.top + 12);
+    context.textAlign = "left";
+  }
   const [w0, w1] = [map.widths[j0], map.widths[j0 + cols - 1]];
   const [h0, h1] = [map.heights[i0], map.heights[i0 + rows - 1]];
   context.fillText(`${(w0 * 1000).toFixed(0)}`, MAP_PAD.left, canvas.height - 8);
@@ -497,14 +516,6 @@ function drawMap() {
   drawMapMarker();
 }
 
-function nearestIndex(values, x) {
-  let best = 0;
-  for (let k = 1; k < values.length; k++) {
-    if (Math.abs(values[k] - x) < Math.abs(values[best] - x)) best = k;
-  }
-  return best;
-}
-
 function drawMapMarker() {
   const map = state.map;
   if (!map || map.heights.length === 0) return;
@@ -515,6 +526,8 @@ function drawMapMarker() {
   const [h0, h1] = [map.heights[i0], map.heights[i0 + rows - 1]];
   if (!state.marker) return;
   const { width, height } = state.marker;
+  const outside = (x, low, high) => x < low - 1e-9 || x > high + 1e-9;
+  if (outside(width, w0, w1) || outside(height, h0, h1)) return;  // beyond the map shown
   const x = MAP_PAD.left + cellW / 2 + (w1 > w0 ? (width - w0) / (w1 - w0) : 0) * (plotW - cellW);
   const y = MAP_PAD.top + plotH - cellH / 2 - (h1 > h0 ? (height - h0) / (h1 - h0) : 0) * (plotH - cellH);
   context.strokeStyle = "#000";
@@ -543,18 +556,25 @@ function pickFromMap(event) {
   scheduleUpdate();
 }
 
-async function loadMap(version) {
-  state.map = null;
+async function loadMap(version, handSequence) {
   const note = $("map-note");
   if (version === null) {
     note.textContent = "No table set is served for this hand: see GET /hands/{name}.";
-    drawMap();
     return;
   }
-  state.map = await api(`tables/${version}/map`);
-  const checked = state.map.physics.length;
-  const held = state.map.physics.filter((c) => c.held).length;
-  note.textContent = `Table set ${version}: ${state.map.heights.length} × ${state.map.widths.length} sizes` +
+  note.textContent = `Loading table set ${version}…`;
+  let map;
+  try {
+    map = await api(`tables/${version}/map`);
+  } catch (error) {
+    if (handSequence === state.handSequence) note.textContent = `The map could not be loaded: ${error.message}`;
+    return;
+  }
+  if (handSequence !== state.handSequence) return;  // another hand was chosen meanwhile
+  state.map = map;
+  const checked = map.physics.length;
+  const held = map.physics.filter((c) => c.held).length;
+  note.textContent = `Table set ${version}: ${map.heights.length} × ${map.widths.length} sizes` +
     (checked ? `; ${held} of ${checked} checked in MuJoCo held.` : "; no physics checks.") +
     " Click a size to show it.";
   drawMap();
@@ -563,10 +583,15 @@ async function loadMap(version) {
 // --- start -----------------------------------------------------------------------------------
 
 async function selectHand(name) {
+  // the last hand chosen wins: answers for an earlier choice are dropped when they arrive
+  const handSequence = ++state.handSequence;
+  const detail = await api(`hands/${encodeURIComponent(name)}`);
+  if (handSequence !== state.handSequence) return;
   state.hand = name;
-  state.detail = await api(`hands/${encodeURIComponent(name)}`);
-  await loadMap(state.detail.active_table_version);
-  await update();
+  state.detail = detail;
+  state.map = null;
+  drawMap();
+  await Promise.all([loadMap(detail.active_table_version, handSequence), update()]);
 }
 
 async function start() {
@@ -590,12 +615,15 @@ async function start() {
   for (const key of ["height", "width", "sx", "sy", "sz", "pz", "mode"]) {
     if (params.has(key)) $(key).value = params.get(key);
   }
-  select.addEventListener("change", () => selectHand(select.value).catch(fail));
+  select.addEventListener("change", () => selectHand(select.value).catch((error) => {
+    setMessage(`Hand ${select.value}: ${error.message}`, true);
+  }));
   const inputs = [
     "height", "width", "method", "posture", "px", "py", "pz", "roll", "pitch", "yaw",
     "sx", "sy", "sz", "support", "support-z", "candidate",
   ];
   for (const id of inputs) $(id).addEventListener("input", scheduleUpdate);
+  for (const id of ["px", "py", "pz"]) $(id).addEventListener("input", followObject);
   $("mode").addEventListener("input", () => {
     setMode($("mode").value);
     scheduleUpdate();
@@ -611,16 +639,27 @@ async function start() {
   await selectHand(chosen);
 }
 
+function lookAt() {
+  // the box's centre, or O's origin a little above the grasp plane, in the world
+  const offset = state.mode === "box" ? 0 : 0.055;
+  return new THREE.Vector3(number("px") * MM, number("py") * MM, number("pz") * MM + offset);
+}
+
+function followObject() {
+  // the camera moves with the object, keeping the user's view of it
+  const target = lookAt();
+  camera.position.add(target.clone().sub(controls.target));
+  controls.target.copy(target);
+  controls.update();
+}
+
 function setMode(mode) {
   // a box is taken from the active table (POST /grasp/box); its pose is the box centre's
   state.mode = mode;
   $("size-inputs").hidden = mode === "box";
   $("box-inputs").hidden = mode !== "box";
   $("method").disabled = mode === "box";
-  // look at the box's centre, or at O's origin above the grasp plane
-  const target = mode === "box"
-    ? new THREE.Vector3(number("px") * MM, number("py") * MM, number("pz") * MM)
-    : new THREE.Vector3(0, 0, 0.055);
+  const target = lookAt();
   controls.target.copy(target);
   camera.position.copy(target).add(CAMERA_OFFSET.clone().multiplyScalar(mode === "box" ? 1.2 : 1));
   controls.update();
