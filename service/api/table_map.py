@@ -74,7 +74,7 @@ def table_map(session: Session, table_set: TableSet) -> dict[str, Any]:
 
 def map_response(session: Session, table_set: TableSet, gzipped: bool) -> Response:
     """The map as a JSON response, from the cache when the set is finished."""
-    store = str(session.get_bind().url)  # one process may serve (or test) several stores
+    store = str(session.get_bind().engine.url)  # one process may serve (or test) several stores
     key = (store, table_set.version, table_set.hand_sha256, table_set.finished_at)
     with _lock:
         hit = _cache.get(key) if table_set.finished_at is not None else None
