@@ -24,6 +24,7 @@ if config.config_file_name is not None:
     fileConfig(config.config_file_name, disable_existing_loggers=False)
 
 target_metadata = Base.metadata
+MIGRATE_LOCK_KEY = 0x6D696772  # any constant: names the advisory lock of migrating
 
 
 def _url() -> str:
@@ -57,6 +58,13 @@ def _run(connection: Connection) -> None:
         compare_type=True,
     )
     with context.begin_transaction():
+        if connection.dialect.name == "postgresql":
+            # Replicas starting together migrate one after the other: the lock is held until
+            # this transaction commits (PostgreSQL's DDL is transactional), and the revision is
+            # read after it is taken, so the later one finds the schema at head.
+            connection.execute(
+                text("SELECT pg_advisory_xact_lock(:key)"), {"key": MIGRATE_LOCK_KEY}
+            )
         context.run_migrations()
     if sqlite:
         violations = connection.execute(text("PRAGMA foreign_key_check")).fetchall()

@@ -11,6 +11,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from offline.extras import MissingExtra, require_figures
 from service.core.answer import grasp_answers
 from service.core.hand_model import HandModel, available_hands, load_hand
 from service.core.quality import QualityParams
@@ -57,6 +58,11 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         "final_step": float(result.final_step[0]),
     }
     if args.plot:
+        try:
+            require_figures("python -m offline solve --plot")
+        except MissingExtra as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
         from offline.plot import plot_grasp
 
         plot_grasp(model, result.configurations, args.plot)

@@ -9,6 +9,7 @@ import math
 import sys
 from collections.abc import Callable
 
+from offline.extras import MissingExtra, require_figures
 from offline.grid import GridSpec
 from service.core.quality import QualityParams
 from service.logs import configure_logging
@@ -122,6 +123,11 @@ def _cmd_activate(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
+    try:
+        require_figures("python -m offline report")
+    except MissingExtra as exc:
+        print(f"cannot report: {exc}", file=sys.stderr)
+        return 2
     from offline.report import NothingToReport, write_report
 
     try:

@@ -31,6 +31,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from offline.extras import require_figures
 from offline.mjcf import (
     OBJECT_BODY,
     TIP_SUFFIX,
@@ -539,8 +540,10 @@ def render_grasp(
 
     MuJoCo picks its OpenGL backend from ``MUJOCO_GL`` when it is first imported, so the
     rendering runs in a fresh interpreter per backend tried (:data:`GL_BACKENDS`);
-    :class:`RenderUnavailable` when none works.
+    :class:`RenderUnavailable` when none works; :class:`offline.extras.MissingExtra` without
+    the report extra.
     """
+    require_figures("render_grasp")  # the PNG is written by matplotlib (the report extra)
     payload = pickle.dumps((model, inputs, params or PhysicsParams(), width, height, view))
     root = str(Path(__file__).resolve().parent.parent)
     errors = []

@@ -101,6 +101,8 @@ default_ulimits = []
 [engine]
 # No systemd here: podman manages cgroups through the file system.
 cgroup_manager = "cgroupfs"
+# runc for every podman call, also those of podman-compose (the compose test).
+runtime = "runc"
 '
 if [[ ! -f "$conf" ]] || [[ "$(cat "$conf")" != "$(printf '%s' "$conf_text")" ]]; then
   printf '%s' "$conf_text" >"$conf"

@@ -1,28 +1,44 @@
 #!/usr/bin/env bash
-# Create .venv and install the project into it, editable, only when needed: on the first run,
-# or when pyproject.toml, the Python interpreter or the extras asked for changed since the last
-# install (a stamp inside .venv records them). Otherwise nothing runs: no pip, no network.
-#   scripts/ensure-venv.sh          # the project
-#   scripts/ensure-venv.sh dev      # with its dev extra (tests, linters)
+# Create .venv and install into it from the locks in requirements/ (every package pinned, every
+# file's sha256 checked), then the project itself, editable, only when needed: on the first run,
+# or when a lock, pyproject.toml, the Python interpreter or the extras asked for changed since
+# the last install (a stamp inside .venv records them). Otherwise nothing runs: no pip, no
+# network.
+#   scripts/ensure-venv.sh          # the project: requirements/runtime.txt
+#   scripts/ensure-venv.sh dev      # with its extras (tests, linters, figures):
+#                                   # requirements/dev.txt
+# A lock made for other dependency declarations than pyproject.toml's is refused, naming the
+# refresh (scripts/lock.sh).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 extras="${1:-}"
+case "$extras" in
+  "") lock=requirements/runtime.txt ;;
+  dev) lock=requirements/dev.txt ;;
+  *) echo "ensure-venv.sh: unknown extras '$extras' (none or dev)" >&2; exit 2 ;;
+esac
+python3 scripts/lock_digest.py check
 if [ ! -x .venv/bin/python ]; then
   python3 -m venv .venv
 fi
 stamp=.venv/.grasp-install
-digest=$({ cat pyproject.toml; .venv/bin/python -VV; } | sha256sum | cut -d' ' -f1)
+# Every lock, so that a dev install (a superset of the runtime lock) also serves a plain request.
+digest=$({ cat pyproject.toml requirements/*.txt; .venv/bin/python -VV; } | sha256sum \
+  | cut -d' ' -f1)
 if [ -f "$stamp" ]; then
   read -r have_digest have_extras < "$stamp" || true
   if [ "${have_digest:-}" = "$digest" ] && { [ -z "$extras" ] || [ "${have_extras:-}" = "$extras" ]; }; then
     exit 0
   fi
 fi
-target="."
-[ -n "$extras" ] && target=".[$extras]"
-echo "installing the project into .venv (${extras:-no extras}); pip's output is in .venv/pip.log" >&2
-if ! { .venv/bin/python -m pip install --upgrade pip \
-       && .venv/bin/python -m pip install -e "$target"; } > .venv/pip.log 2>&1; then
+echo "installing the project into .venv (${extras:-no extras}, $lock);" \
+  "pip's output is in .venv/pip.log" >&2
+# pip and setuptools first (the project installs without build isolation, so nothing unpinned is
+# fetched for its build); --require-hashes also refuses a lock missing any dependency.
+if ! { .venv/bin/python -m pip install --require-hashes -r requirements/build.txt \
+       && .venv/bin/python -m pip install --require-hashes -r "$lock" \
+       && .venv/bin/python -m pip install --no-deps --no-build-isolation -e . ; } \
+     > .venv/pip.log 2>&1; then
   tail -n 40 .venv/pip.log >&2
   echo "installing failed; the whole log is .venv/pip.log" >&2
   exit 1

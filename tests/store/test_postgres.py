@@ -98,3 +98,38 @@ def test_job_creation_is_serialised_across_replicas(url: str) -> None:
     with pytest.raises(JobAlreadyRunning), second.begin() as session:
         repository.create_job(session, "allegro_right", {})
     thread.join()
+
+
+def test_replicas_migrating_an_empty_database_at_once_all_succeed(url: str) -> None:
+    """Replicas started together (compose.yaml) all migrate at start: the advisory lock in
+    migrations/env.py makes them take turns instead of racing to create the same tables.
+    Separate processes, as replicas are (Alembic's context is one per process)."""
+    import subprocess
+    import sys
+    import time
+
+    code = (
+        "import os, sys, time\n"
+        "from service.store import db\n"
+        "time.sleep(max(0.0, float(sys.argv[1]) - time.time()))  # all start at once\n"
+        "db.upgrade_to_head(os.environ['URL'])\n"
+    )
+    at = time.time() + 3.0  # after every interpreter has imported the store
+    env = {**os.environ, "URL": url}
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", code, str(at)], env=env, stderr=subprocess.PIPE, text=True
+        )
+        for _ in range(4)
+    ]
+    failures = []
+    for proc in procs:
+        _, err = proc.communicate(timeout=120)
+        if proc.returncode != 0:
+            failures.append(err.strip().splitlines()[-1:])
+    assert failures == []
+    engine = db.make_engine(url)
+    with engine.connect() as connection:
+        current = MigrationContext.configure(connection).get_current_revision()
+    engine.dispose()
+    assert current == db.head_revision()
