@@ -29,6 +29,11 @@ from typing import Any
 
 import pytest
 
+# The compose test lives in compose_check.py but is collected here: both need the image, and
+# pytest-xdist (--dist loadfile) keeps one module on one worker, so the image is built once
+# rather than by two workers at the same time.
+from tests.container.compose_check import test_compose_two_replicas_share_one_postgres_store
+
 HERE = Path(__file__).resolve().parent
 REPO_ROOT = HERE.parents[1]
 DOCKERFILE = REPO_ROOT / "Dockerfile"
@@ -361,3 +366,6 @@ def test_image_serves_read_only_unprivileged_stops_gracefully_and_keeps_store_an
         for name in names:
             engine.run("rm", "--force", name, check=False, timeout=STOP_GRACE_S + 60)
         engine.run("volume", "rm", "--force", volume, check=False)
+
+
+__all__ = ["test_compose_two_replicas_share_one_postgres_store"]
