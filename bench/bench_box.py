@@ -100,24 +100,28 @@ def main() -> None:
         for _ in range(args.boxes)
     ]
     box_grasps(table, boxes[0])  # compile and warm
+    answer_json(table_grasp(table, 0.03, 0.05))
+    # One table answer timed beside each box, so that both see the same machine (a shared
+    # virtual machine's speed drifts by 2x within minutes): the ratio is the figure.
     for label, support in (("no support", None), ("a support plane", TABLE_TOP)):
-        times, answered = [], 0
+        times, one, answered = [], [], 0
         for box in boxes:
             placed = Box(box.size, box.rot, np.array([0, 0, np.abs(box.rot[2]) @ box.size / 2]))
             t0 = time.perf_counter()
             result = box_grasps(table, placed, support=support)
             times.append(time.perf_counter() - t0)
             answered += not isinstance(result, BoxRefusal)
+            for _ in range(3):
+                t0 = time.perf_counter()
+                answer_json(table_grasp(table, 0.03, 0.05))
+                one.append(time.perf_counter() - t0)
+        ratio = np.median(times) / np.median(one)
         print(
             f"box_grasps, {label}: median {1e3 * np.median(times):.2f} ms, p99 "
-            f"{1e3 * np.percentile(times, 99):.2f} ms; {answered}/{len(boxes)} boxes graspable"
+            f"{1e3 * np.percentile(times, 99):.2f} ms; {answered}/{len(boxes)} boxes graspable; "
+            f"one /grasp table answer with its JSON beside it: median "
+            f"{1e6 * np.median(one):.1f} us; ratio {ratio:.1f}x"
         )
-    one = []
-    for _ in range(500):
-        t0 = time.perf_counter()
-        answer_json(table_grasp(table, 0.03, 0.05))
-        one.append(time.perf_counter() - t0)
-    print(f"one /grasp table answer with its JSON: median {1e6 * np.median(one):.1f} us")
     if args.plot:
         plot(table, args.plot)
 

@@ -36,7 +36,7 @@ from service.core import ik
 from service.core.answer import GraspAnswer, Pose
 from service.core.grasp import Refusal, invalid_reason, row_answer
 from service.core.hand_model import Execution
-from service.core.kinematics import collision_geometry
+from service.core.kinematics import lowest_above
 from service.core.postures import PostureBatch, Postures, many_postures
 from service.core.tables import GraspTable, table_configurations
 
@@ -124,20 +124,12 @@ def _depth_grid(table: GraspTable, size: np.ndarray, min_below: float) -> tuple[
     h0, h1, _ = table.grid["height"]
     top = np.minimum(size[_PAIR_APPROACH] - min_below, h1)
     span = top - h0
-    depth = np.linspace(np.full(top.shape, h0), np.maximum(top, h0), DEPTHS, axis=1)
+    # np.linspace(h0, top, DEPTHS) per pair, by its own arithmetic (it is slow on arrays)
+    stop = np.maximum(top, h0)
+    depth = np.arange(DEPTHS)[None, :] * ((stop - h0) / (DEPTHS - 1))[:, None] + h0
+    depth[:, -1] = stop
     exists = (span >= 0.0)[:, None] & ((span > 0.0)[:, None] | (np.arange(DEPTHS) == 0))
     return depth, exists
-
-
-def _lowest_above(geometry: Any, normal: np.ndarray, offset: np.ndarray) -> np.ndarray:
-    """Per joint vector (N), the least signed distance of every collision box and fingertip
-    sphere above the plane ``normal · p = offset`` (one plane per vector, in the geometry's
-    frame): a box's lowest corner is its centre less Σ |normal · edge| · half edge."""
-    box = np.einsum("nj,nbj->nb", normal, geometry.box_centre)
-    reach = np.abs(np.einsum("nj,nbje->nbe", normal, geometry.box_rot))
-    box = box - (reach * geometry.box_half[None]).sum(axis=2)
-    sphere = np.einsum("nj,nsj->ns", normal, geometry.sphere_centre) - geometry.sphere_radius
-    return np.minimum(box.min(axis=1), sphere.min(axis=1)) - offset
 
 
 def _clearance(
@@ -157,11 +149,15 @@ def _clearance(
     offset = support.offset - world_pos @ support.normal
     wrist_rot = rows[:, ik.WROT : ik.WROT + 9].reshape(n, 3, 3)
     wrist_pos = rows[:, ik.WPOS : ik.WPOS + 3]
-    both = np.concatenate([postures.grasp, postures.pregrasp])
-    geometry = collision_geometry(
-        model, both, np.concatenate([wrist_rot, wrist_rot]), np.concatenate([wrist_pos, wrist_pos])
+    # and in each hand's root-link frame, where the compiled check places the geometry
+    root_normal = np.einsum("nji,nj->ni", wrist_rot, normal)
+    root_offset = offset - np.einsum("ni,ni->n", normal, wrist_pos)
+    low = lowest_above(
+        model,
+        np.concatenate([postures.grasp, postures.pregrasp]),
+        np.concatenate([root_normal, root_normal]),
+        np.concatenate([root_offset, root_offset]),
     )
-    low = _lowest_above(geometry, np.concatenate([normal, normal]), np.concatenate([offset] * 2))
     moved = np.einsum("ni,ni->n", normal, postures.pregrasp_wrist_position - wrist_pos)
     return np.minimum(np.minimum(low[:n], low[n:]), low[n:] + moved)
 
@@ -288,7 +284,7 @@ def _cleared(
     change = (q_rank[1:] != q_rank[:-1]) | (h[k_of[1:]] != h[k_of[:-1]])
     group_start = [*np.flatnonzero(np.r_[True, change]).tolist(), k_of.size]
     clearance = np.full(k_of.size, -np.inf)
-    postures: dict[int, Postures] = {}
+    postures: dict[int, tuple[PostureBatch, int]] = {}  # made Postures for the grasps only
     done: set[int] = set()
     found: list[tuple[int, float, Postures]] = []
     keys = key.tolist()
@@ -306,7 +302,7 @@ def _cleared(
             evaluated = many_postures(model, rows[ks], h[ks], w[ks], used)
             world_rot, world_pos = _placement(box, frame[idx], h[ks])
             clearance[idx] = _clearance(model, support, rows[ks], evaluated, world_rot, world_pos)
-            postures.update((p, evaluated[n]) for n, p in enumerate(batch))
+            postures.update((p, (evaluated, n)) for n, p in enumerate(batch))
         # mirrored frames clear the plane equally but for round-off: that must not decide
         tie = np.round(clearance / CLEARANCE_TIE)
         for group in range(g, stop):
@@ -314,7 +310,8 @@ def _cleared(
             for p in sorted(members, key=lambda p: (-tie[p], p)):
                 if keys[p] not in done and clearance[p] >= 0.0:
                     done.add(keys[p])
-                    found.append((p, float(clearance[p]), postures[p]))
+                    evaluated, n = postures[p]
+                    found.append((p, float(clearance[p]), evaluated[n]))
         g = stop
     if not found:
         why = (

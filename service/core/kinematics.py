@@ -246,6 +246,46 @@ def link_poses_many(q: FloatArray, kin: KinematicArrays, rot: FloatArray, pos: F
 
 
 @njit(cache=True, nogil=True)
+def lowest_above_planes(
+    q: FloatArray, kin: KinematicArrays, normal: FloatArray, offset: FloatArray, out: FloatArray
+) -> None:
+    """Per joint vector ``q[c]`` (N, n), the least signed distance ``out[c]`` of every
+    collision box corner and fingertip sphere above the plane ``normal[c] · p = offset[c]``
+    (unit normals, root-link frame): a box's lowest corner is its centre less
+    Σ |normal · edge| · half edge."""
+    n_links = kin.link_parent.shape[0]
+    rot = np.empty((n_links, 3, 3))
+    pos = np.empty((n_links, 3))
+    box_link, box_rot, box_pos, box_half = kin.box_link, kin.box_rot, kin.box_pos, kin.box_half
+    sphere_link, centre, radius = kin.sphere_link, kin.sphere_centre, kin.sphere_radius
+    for c in range(q.shape[0]):
+        link_poses(q[c], kin, rot, pos)
+        n0, n1, n2 = normal[c, 0], normal[c, 1], normal[c, 2]
+        low = np.inf
+        for b in range(box_link.shape[0]):
+            k = box_link[b]
+            # the normal in the link's frame: the box's centre and edges are given there
+            a0 = rot[k, 0, 0] * n0 + rot[k, 1, 0] * n1 + rot[k, 2, 0] * n2
+            a1 = rot[k, 0, 1] * n0 + rot[k, 1, 1] * n1 + rot[k, 2, 1] * n2
+            a2 = rot[k, 0, 2] * n0 + rot[k, 1, 2] * n1 + rot[k, 2, 2] * n2
+            d = n0 * pos[k, 0] + n1 * pos[k, 1] + n2 * pos[k, 2]
+            d += a0 * box_pos[b, 0] + a1 * box_pos[b, 1] + a2 * box_pos[b, 2]
+            for e in range(3):
+                edge = a0 * box_rot[b, 0, e] + a1 * box_rot[b, 1, e] + a2 * box_rot[b, 2, e]
+                d -= abs(edge) * box_half[b, e]
+            low = min(low, d)
+        for t in range(sphere_link.shape[0]):
+            k = sphere_link[t]
+            a0 = rot[k, 0, 0] * n0 + rot[k, 1, 0] * n1 + rot[k, 2, 0] * n2
+            a1 = rot[k, 0, 1] * n0 + rot[k, 1, 1] * n1 + rot[k, 2, 1] * n2
+            a2 = rot[k, 0, 2] * n0 + rot[k, 1, 2] * n1 + rot[k, 2, 2] * n2
+            d = n0 * pos[k, 0] + n1 * pos[k, 1] + n2 * pos[k, 2]
+            d += a0 * centre[t, 0] + a1 * centre[t, 1] + a2 * centre[t, 2] - radius[t]
+            low = min(low, d)
+        out[c] = low - offset[c]
+
+
+@njit(cache=True, nogil=True)
 def point_jacobian(
     kin: KinematicArrays,
     rot: FloatArray,
@@ -317,6 +357,19 @@ def forward_kinematics_batch(model: HandModel, q: Any) -> tuple[FloatArray, Floa
     pos = np.empty((q.shape[0], n_links, 3))
     link_poses_many(q, kin.arrays, rot, pos)
     return rot, pos
+
+
+def lowest_above(model: HandModel, q: Any, normal: Any, offset: Any) -> FloatArray:
+    """Per joint vector (``q`` (N, n)), how far the hand's lowest collision box corner or
+    fingertip sphere lies above the plane ``normal · p = offset``, one plane per vector
+    (unit ``normal`` (N, 3), ``offset`` (N,), in the root-link frame); negative: through it."""
+    kin = kinematics_for(model)
+    q = _joint_vectors(kin, q).reshape(-1, len(kin.joints))
+    out = np.empty(q.shape[0])
+    normal = np.ascontiguousarray(normal, dtype=np.float64).reshape(-1, 3)
+    offset = np.ascontiguousarray(offset, dtype=np.float64).reshape(-1)
+    lowest_above_planes(q, kin.arrays, normal, offset, out)
+    return out
 
 
 def in_frame(
@@ -391,6 +444,8 @@ __all__ = [
     "kinematics_for",
     "link_poses",
     "link_poses_many",
+    "lowest_above",
+    "lowest_above_planes",
     "point_jacobian",
     "update_links",
 ]

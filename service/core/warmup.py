@@ -17,6 +17,7 @@ from numba.core import event
 
 from service.core.grasp import Deferred, finish_search, optimal_grasp, table_grasp, table_grasps
 from service.core.hand_model import HandModel, load_hand
+from service.core.kinematics import lowest_above
 from service.core.quality import QualityParams
 from service.core.search import initial_references, optimal_configurations
 from service.core.structure import arrays_for_model
@@ -107,6 +108,8 @@ def _run_online_path(hand: HandModel) -> float:
     optimal_with_table(table, hand, [h], [w], QualityParams())
     table_grasp(table, h, w)
     table_grasps(table, [h, h], [w, w])
+    # a box's support-plane check (POST /grasp/box)
+    lowest_above(hand, [[0.0] * len(hand.actuated_joint_names)], [[0.0, 0.0, 1.0]], [0.0])
     row = table.solve_one(h, w)[1].tolist()
     finish_search(Deferred(table, h, w, 0, row, None))
     optimal_grasp(hand, table, h, w, QualityParams())

@@ -18,6 +18,7 @@ from service.core.kinematics import (
     forward_kinematics_batch,
     in_frame,
     kinematics_for,
+    lowest_above,
     point_jacobian,
     update_links,
 )
@@ -116,6 +117,32 @@ def test_collision_geometry_sits_where_the_urdf_puts_it(hand: Hand) -> None:
         centres = reference.to_object(wrist_rot, wrist_pos, reference.tip_centres(model, urdf))
         np.testing.assert_allclose(geometry.sphere_centre[:4], centres, atol=1e-12)
         np.testing.assert_allclose(geometry.sphere_radius[:4], reference.radii(model))
+
+
+def test_lowest_point_above_a_plane_is_the_lowest_urdf_corner_or_sphere(hand: Hand) -> None:
+    """``lowest_above`` (one compiled pass per joint vector) against every corner of every
+    collision box and every fingertip sphere placed through yourdfpy."""
+    model = hand.model
+    qs = _random_joints(hand, 4, seed=5)
+    rng = np.random.default_rng(5)
+    normals = rng.normal(size=(len(qs), 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    offsets = rng.normal(0.0, 0.05, len(qs))
+    got = lowest_above(model, qs, normals, offsets)
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) / 2
+    for c, q in enumerate(qs):
+        urdf = _urdf_poses(hand, q)
+        heights = []
+        for box in model.boxes:
+            origin = np.eye(4)
+            origin[:3, :3] = Rotation.from_euler("xyz", box.rpy).as_matrix()
+            origin[:3, 3] = box.xyz
+            pose = urdf[box.link] @ origin
+            points = (corners * np.asarray(box.size)) @ pose[:3, :3].T + pose[:3, 3]
+            heights += (points @ normals[c]).tolist()
+        centres = reference.tip_centres(model, urdf)
+        heights += (centres @ normals[c] - reference.radii(model)).tolist()
+        assert got[c] == pytest.approx(min(heights) - offsets[c], abs=1e-12)
 
 
 def test_the_urdf_boxes_are_the_models(shipped: Hand) -> None:
