@@ -245,6 +245,17 @@ def link_poses_many(q: FloatArray, kin: KinematicArrays, rot: FloatArray, pos: F
         link_poses(q[s], kin, rot[s], pos[s])
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _height_of(
+    rot: FloatArray, pos: FloatArray, k: int, n0: float, n1: float, n2: float
+) -> tuple[float, float, float, float]:
+    """The normal (n0, n1, n2) in link ``k``'s frame, and the link origin's height along it."""
+    a0 = rot[k, 0, 0] * n0 + rot[k, 1, 0] * n1 + rot[k, 2, 0] * n2
+    a1 = rot[k, 0, 1] * n0 + rot[k, 1, 1] * n1 + rot[k, 2, 1] * n2
+    a2 = rot[k, 0, 2] * n0 + rot[k, 1, 2] * n1 + rot[k, 2, 2] * n2
+    return a0, a1, a2, n0 * pos[k, 0] + n1 * pos[k, 1] + n2 * pos[k, 2]
+
+
 @njit(cache=True, nogil=True)
 def lowest_above_planes(
     q: FloatArray, kin: KinematicArrays, normal: FloatArray, offset: FloatArray, out: FloatArray
@@ -263,23 +274,15 @@ def lowest_above_planes(
         n0, n1, n2 = normal[c, 0], normal[c, 1], normal[c, 2]
         low = np.inf
         for b in range(box_link.shape[0]):
-            k = box_link[b]
             # the normal in the link's frame: the box's centre and edges are given there
-            a0 = rot[k, 0, 0] * n0 + rot[k, 1, 0] * n1 + rot[k, 2, 0] * n2
-            a1 = rot[k, 0, 1] * n0 + rot[k, 1, 1] * n1 + rot[k, 2, 1] * n2
-            a2 = rot[k, 0, 2] * n0 + rot[k, 1, 2] * n1 + rot[k, 2, 2] * n2
-            d = n0 * pos[k, 0] + n1 * pos[k, 1] + n2 * pos[k, 2]
+            a0, a1, a2, d = _height_of(rot, pos, box_link[b], n0, n1, n2)
             d += a0 * box_pos[b, 0] + a1 * box_pos[b, 1] + a2 * box_pos[b, 2]
             for e in range(3):
                 edge = a0 * box_rot[b, 0, e] + a1 * box_rot[b, 1, e] + a2 * box_rot[b, 2, e]
                 d -= abs(edge) * box_half[b, e]
             low = min(low, d)
         for t in range(sphere_link.shape[0]):
-            k = sphere_link[t]
-            a0 = rot[k, 0, 0] * n0 + rot[k, 1, 0] * n1 + rot[k, 2, 0] * n2
-            a1 = rot[k, 0, 1] * n0 + rot[k, 1, 1] * n1 + rot[k, 2, 1] * n2
-            a2 = rot[k, 0, 2] * n0 + rot[k, 1, 2] * n1 + rot[k, 2, 2] * n2
-            d = n0 * pos[k, 0] + n1 * pos[k, 1] + n2 * pos[k, 2]
+            a0, a1, a2, d = _height_of(rot, pos, sphere_link[t], n0, n1, n2)
             d += a0 * centre[t, 0] + a1 * centre[t, 1] + a2 * centre[t, 2] - radius[t]
             low = min(low, d)
         out[c] = low - offset[c]
