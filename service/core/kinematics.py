@@ -256,36 +256,44 @@ def _height_of(
     return a0, a1, a2, n0 * pos[k, 0] + n1 * pos[k, 1] + n2 * pos[k, 2]
 
 
+@njit(cache=True, nogil=True, inline="always")
+def lowest_along(
+    kin: KinematicArrays, rot: FloatArray, pos: FloatArray, n0: float, n1: float, n2: float
+) -> float:
+    """The least height along the unit normal (n0, n1, n2) (root-link frame) of every
+    collision box corner and fingertip sphere, the links placed in ``rot``/``pos``: a box's
+    lowest corner is its centre less Σ |normal · edge| · half edge."""
+    box_link, box_rot, box_pos, box_half = kin.box_link, kin.box_rot, kin.box_pos, kin.box_half
+    sphere_link, centre, radius = kin.sphere_link, kin.sphere_centre, kin.sphere_radius
+    low = np.inf
+    for b in range(box_link.shape[0]):
+        # the normal in the link's frame: the box's centre and edges are given there
+        a0, a1, a2, d = _height_of(rot, pos, box_link[b], n0, n1, n2)
+        d += a0 * box_pos[b, 0] + a1 * box_pos[b, 1] + a2 * box_pos[b, 2]
+        for e in range(3):
+            edge = a0 * box_rot[b, 0, e] + a1 * box_rot[b, 1, e] + a2 * box_rot[b, 2, e]
+            d -= abs(edge) * box_half[b, e]
+        low = min(low, d)
+    for t in range(sphere_link.shape[0]):
+        a0, a1, a2, d = _height_of(rot, pos, sphere_link[t], n0, n1, n2)
+        d += a0 * centre[t, 0] + a1 * centre[t, 1] + a2 * centre[t, 2] - radius[t]
+        low = min(low, d)
+    return low
+
+
 @njit(cache=True, nogil=True)
 def lowest_above_planes(
     q: FloatArray, kin: KinematicArrays, normal: FloatArray, offset: FloatArray, out: FloatArray
 ) -> None:
     """Per joint vector ``q[c]`` (N, n), the least signed distance ``out[c]`` of every
     collision box corner and fingertip sphere above the plane ``normal[c] · p = offset[c]``
-    (unit normals, root-link frame): a box's lowest corner is its centre less
-    Σ |normal · edge| · half edge."""
+    (unit normals, root-link frame)."""
     n_links = kin.link_parent.shape[0]
     rot = np.empty((n_links, 3, 3))
     pos = np.empty((n_links, 3))
-    box_link, box_rot, box_pos, box_half = kin.box_link, kin.box_rot, kin.box_pos, kin.box_half
-    sphere_link, centre, radius = kin.sphere_link, kin.sphere_centre, kin.sphere_radius
     for c in range(q.shape[0]):
         link_poses(q[c], kin, rot, pos)
-        n0, n1, n2 = normal[c, 0], normal[c, 1], normal[c, 2]
-        low = np.inf
-        for b in range(box_link.shape[0]):
-            # the normal in the link's frame: the box's centre and edges are given there
-            a0, a1, a2, d = _height_of(rot, pos, box_link[b], n0, n1, n2)
-            d += a0 * box_pos[b, 0] + a1 * box_pos[b, 1] + a2 * box_pos[b, 2]
-            for e in range(3):
-                edge = a0 * box_rot[b, 0, e] + a1 * box_rot[b, 1, e] + a2 * box_rot[b, 2, e]
-                d -= abs(edge) * box_half[b, e]
-            low = min(low, d)
-        for t in range(sphere_link.shape[0]):
-            a0, a1, a2, d = _height_of(rot, pos, sphere_link[t], n0, n1, n2)
-            d += a0 * centre[t, 0] + a1 * centre[t, 1] + a2 * centre[t, 2] - radius[t]
-            low = min(low, d)
-        out[c] = low - offset[c]
+        out[c] = lowest_along(kin, rot, pos, normal[c, 0], normal[c, 1], normal[c, 2]) - offset[c]
 
 
 @njit(cache=True, nogil=True)
@@ -449,6 +457,7 @@ __all__ = [
     "link_poses_many",
     "lowest_above",
     "lowest_above_planes",
+    "lowest_along",
     "point_jacobian",
     "update_links",
 ]

@@ -60,6 +60,7 @@ from service.core.kinematics import (
     KinematicArrays,
     kinematics_for,
     link_poses,
+    lowest_along,
     point_jacobian,
 )
 from service.core.structure import arrays_for_model
@@ -580,34 +581,9 @@ def _pregrasp(
 
 @njit(cache=True, nogil=True, inline="always")
 def _lowest_point(kin: KinematicArrays, wr: Any, wp: Any, rot: Any, pos: Any) -> float:
-    """The lowest z in O of every collision box and fingertip sphere."""
-    box_link, box_pos, box_rot, box_half = kin.box_link, kin.box_pos, kin.box_rot, kin.box_half
-    sphere_link, centre, radius = kin.sphere_link, kin.sphere_centre, kin.sphere_radius
-    lowest = np.inf
-    for b in range(box_link.shape[0]):
-        k = box_link[b]
-        # O's z row of the link's axes
-        z0 = wr[2, 0] * rot[k, 0, 0] + wr[2, 1] * rot[k, 1, 0] + wr[2, 2] * rot[k, 2, 0]
-        z1 = wr[2, 0] * rot[k, 0, 1] + wr[2, 1] * rot[k, 1, 1] + wr[2, 2] * rot[k, 2, 1]
-        z2 = wr[2, 0] * rot[k, 0, 2] + wr[2, 1] * rot[k, 1, 2] + wr[2, 2] * rot[k, 2, 2]
-        cz = wp[2] + wr[2, 0] * pos[k, 0] + wr[2, 1] * pos[k, 1] + wr[2, 2] * pos[k, 2]
-        cz += z0 * box_pos[b, 0] + z1 * box_pos[b, 1] + z2 * box_pos[b, 2]
-        for e in range(3):
-            dz = z0 * box_rot[b, 0, e] + z1 * box_rot[b, 1, e] + z2 * box_rot[b, 2, e]
-            cz -= abs(dz) * box_half[b, e]
-        lowest = min(lowest, cz)
-    for s in range(sphere_link.shape[0]):
-        k = sphere_link[s]
-        cz = wp[2] - radius[s]
-        for i in range(3):
-            cz += wr[2, i] * (
-                pos[k, i]
-                + rot[k, i, 0] * centre[s, 0]
-                + rot[k, i, 1] * centre[s, 1]
-                + rot[k, i, 2] * centre[s, 2]
-            )
-        lowest = min(lowest, cz)
-    return lowest
+    """The lowest z in O of every collision box and fingertip sphere: O's z axis in the root
+    frame is the wrist rotation's last row."""
+    return wp[2] + lowest_along(kin, rot, pos, wr[2, 0], wr[2, 1], wr[2, 2])
 
 
 @njit(cache=True, nogil=True)
