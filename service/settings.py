@@ -36,6 +36,10 @@ class Settings(BaseSettings):
     log_format: Literal["json", "plain"] = "json"
     # One log line per request: off by default, it costs ~10% of a table query's time.
     access_log: bool = False
+    # FastAPI's own OpenTelemetry instrumentation (spans, metrics, logs), for a process that
+    # configures an OpenTelemetry SDK. Off: /metrics (Prometheus) only, and a request skips
+    # FastAPI's per-request check for a configured provider (~7 µs, a few % of POST /grasp).
+    opentelemetry: bool = False
 
     # The hand of requests that name none (any stored hand: shipped or imported).
     default_hand: str = "allegro_right"

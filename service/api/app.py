@@ -13,6 +13,7 @@ from functools import partial
 
 from fastapi import FastAPI
 from fastapi.concurrency import run_in_threadpool
+from fastapi.telemetry import TelemetryConfig
 
 from service.api import errors
 from service.api.docs import install_docs
@@ -35,6 +36,10 @@ Every error answers `{"error": code, "message": sentence, "field": name | null}`
 `build_running`, `conflict` 409; `too_many_items` 413; `no_table`, `warming_up` 503;
 `internal_error` 500.
 """
+
+
+# FastAPI's OpenTelemetry integration switched off (GRASP_OPENTELEMETRY=false).
+NO_TELEMETRY: TelemetryConfig = {"tracing": False, "metrics": False, "logs": False}
 
 
 def create_app(settings: Settings | None = None, *, tune: bool = False) -> FastAPI:
@@ -60,13 +65,14 @@ def create_app(settings: Settings | None = None, *, tune: bool = False) -> FastA
         responses=errors.error_responses(500),  # every route; each lists its own others
         docs_url=None,
         redoc_url=None,
+        telemetry=None if settings.opentelemetry else NO_TELEMETRY,
     )
     errors.install_handlers(app)
-    install_docs(app)
-    install_viewer(app)
     app.add_middleware(MetricsMiddleware, metrics=metrics, log_requests=settings.access_log)
     for module in (grasp, box, hands, tables, admin, ops):
         app.include_router(module.router)
+    install_docs(app)
+    install_viewer(app)
     install_openapi(app, [GraspRequest, GraspBatchRequest])
     return app
 

@@ -7,6 +7,7 @@ schema as soon as it is built.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -17,11 +18,12 @@ from service.api.errors import ApiError, ErrorBody, item_error
 from service.api.query import execution_of, pose_of, refused, resolve_hand
 from service.api.schemas import BATCH_RESULTS, BatchResult, GraspBatchRequest, GraspRequest
 from service.api.served import ServedTable
-from service.core.grasp import Refusal, table_grasps
+from service.core.grasp import Refusal, iter_table_grasps
 
 # A result as (item index, status, its JSON by the BatchResult schema). Each answer is
-# serialised as soon as it is built: 10,000 answers kept as dicts (a million containers) would
-# make the collector walk them all, holding the GIL (and the event loop) for ~0.2 s.
+# serialised as soon as it is built (service.core.grasp.iter_table_grasps): 10,000 answers kept
+# as dicts (a million containers) would make the collector walk them all, holding the GIL (and
+# the event loop) for a few hundred ms.
 Serialised = tuple[int, int, bytes]
 
 
@@ -37,8 +39,9 @@ def _fail(index: int, exc: ApiError) -> Serialised:
 def grasp_table_batch(
     served: ServedTable, indices: list[int], requests: Sequence[GraspRequest], threads: int = 1
 ) -> list[Serialised]:
-    """Table answers for many objects of one hand: one vectorised solve for all of them."""
-    results = table_grasps(
+    """Table answers for many objects of one hand: one vectorised solve for all of them, each
+    answer serialised as it is built."""
+    results = iter_table_grasps(
         served.table,
         [r.height for r in requests],
         [r.width for r in requests],
@@ -46,8 +49,10 @@ def grasp_table_batch(
         threads=threads,
         executions=[execution_of(r, served.table.model) for r in requests],
     )
-    out = []
+    out: list[Serialised] = []
     for index, result in zip(indices, results, strict=True):
+        if len(out) % YIELD_EVERY == 0:
+            time.sleep(0)  # hand the GIL to the event loop (why: YIELD_EVERY)
         if isinstance(result, Refusal):
             out.append(_fail(index, refused(result)))
         else:
@@ -100,12 +105,44 @@ def grasp_batch(
     return results
 
 
-def batch_json(results: list[Serialised]) -> bytes:
-    """The batch answer (``GraspBatchResponse``): its envelope by the schema around the
-    serialised results."""
+# Answers a batch builds between two offers of the GIL to other threads (~0.1-0.2 ms each).
+# Building them is Python: a thread waiting for the GIL gets it only at a forced switch
+# (every GRASP switch interval, 1 ms), and where two batches build side by side the event loop
+# competes with both at every one of a request's GIL hand-overs (each socket call, each
+# compiled kernel): table queries waited up to ~0.5 s (``bench/bench_load.py``).
+YIELD_EVERY = 4
+
+# Bytes per piece of a batch answer (a 10,000-item answer is ~40 MB).
+CHUNK_BYTES = 1 << 18
+
+
+def batch_chunks(results: list[Serialised]) -> list[bytes]:
+    """The batch answer (``GraspBatchResponse``) in pieces of about ``CHUNK_BYTES``: its
+    envelope by the schema around the serialised results.
+
+    Why pieces: the event loop writes a response to its socket in one call per piece, and a
+    40 MB one in one piece (with the copies h11 and asyncio make of it) held the loop, and every
+    table query waiting on it, for ~100 ms; one join of them all held the GIL as long."""
     succeeded = sum(1 for _, status, _ in results if status == 200)
     empty = BATCH_RESULTS.envelope(len(results), succeeded)  # b'{..."results":[]}'
-    return empty[:-2] + b",".join(payload for *_, payload in results) + empty[-2:]
+    chunks = [empty[:-2]]
+    group: list[bytes] = []
+    size = 0
+    for k, (*_, payload) in enumerate(results):
+        group.append(payload if k == 0 else b"," + payload)
+        size += len(payload) + 1
+        if size >= CHUNK_BYTES:
+            chunks.append(b"".join(group))
+            group, size = [], 0
+    if group:
+        chunks.append(b"".join(group))
+    chunks.append(empty[-2:])
+    return chunks
+
+
+def batch_json(results: list[Serialised]) -> bytes:
+    """:func:`batch_chunks` in one piece."""
+    return b"".join(batch_chunks(results))
 
 
 def answer_batch(
@@ -118,9 +155,10 @@ def answer_batch(
     no_table: Callable[[str], ApiError],
     threads: int = 1,
     ready: Callable[[], None] = lambda: None,
-) -> bytes:
-    """``POST /grasp/batch`` from its raw body to its JSON answer: parse, check (``ready``
-    raises when the kernels are not), solve, serialise, all of it off the event loop."""
+) -> list[bytes]:
+    """``POST /grasp/batch`` from its raw body to its JSON answer (:func:`batch_chunks`'s
+    pieces): parse, check (``ready`` raises when the kernels are not), solve, serialise, all
+    of it off the event loop."""
     batch = parse_json_body(GraspBatchRequest, body, content_type)
     ready()
     if len(batch.items) > limit:
@@ -134,4 +172,4 @@ def answer_batch(
         batch.items, default_hand=default_hand, served_for=served_for, no_table=no_table,
         threads=threads,
     )  # fmt: skip
-    return batch_json(results)
+    return batch_chunks(results)

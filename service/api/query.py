@@ -77,11 +77,12 @@ def served_table(state: Any, name: str | None) -> ServedTable:
 
 
 def table_query(state: Any, request: GraspRequest) -> GraspAnswer | Deferred:
-    """One object by the table, on the event loop: one compiled call (median 6.4 µs) and, where
-    its row is not valid (3.8% of sizes), the short climb (median 0.3 ms, at most 1 ms;
-    ``bench/bench_table_query.py``): in ``bench/bench_http.py`` a hop to a worker thread for
-    the climb cost more server time than the climb. Where the climb misses too, the
-    :class:`Deferred` query for :func:`finish_search`, off the loop.
+    """One object by the table, on the event loop: one compiled call (the row, where it is
+    not valid, 4% of sizes, the short climb from it, and the postures;
+    :mod:`service.core.table_path`, ``bench/bench_table_query.py``): in
+    ``bench/bench_http.py`` a hop to a worker thread for the climb cost more server time than
+    the climb. Where the climb misses too, the :class:`Deferred` query for
+    :func:`finish_search`, off the loop.
 
     ``state`` is the app's :class:`~service.api.state.AppState`. Raises ``warming_up``,
     ``unknown_hand``, ``no_table``, ``out_of_range`` or ``ungraspable``.

@@ -252,6 +252,13 @@ class AppState:
             self._heavy = CapacityLimiter(self.heavy_threads())
         return await anyio.to_thread.run_sync(work, limiter=self._heavy)
 
+    async def run_search(self, work: Callable[[], Result]) -> Result:
+        """``work``, a table query's full search where its climb missed (0.2% of sizes,
+        ~1 ms, at most a few), on a worker thread of the shared pool: not queued behind the
+        heavy requests (a 10,000-item batch takes a second or more), as a table query must
+        not wait for them."""
+        return await anyio.to_thread.run_sync(work)
+
     def served(self, hand: str) -> ServedTable | None:
         return self.tables.get(hand)
 

@@ -2,10 +2,10 @@
 
 Shared by the HTTP service and ``python -m offline solve`` so both speak one format. The schema
 is a set of ``TypedDict``s: mypy checks that :func:`answer_from_row` builds exactly this shape,
-FastAPI documents it as the routes' ``response_model``, and :data:`ANSWER` serialises it by the
-same schema in pydantic's compiled serialiser (a ``BaseModel`` would cost a validation of our
-own output per answer, a tenth of a request). Built with plain Python floats, without numpy or
-scipy objects (a scipy ``Rotation`` alone is ~30 µs); tests check it against scipy and numpy.
+FastAPI documents it as the routes' ``response_model``, and tests validate answers against it
+(:data:`ANSWER`); a ``BaseModel`` would cost a validation of our own output per answer, a
+tenth of a request. Built with plain Python floats, without numpy or scipy objects (a scipy
+``Rotation`` alone is ~30 µs); tests check it against scipy and numpy.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Annotated, Literal
 
+import orjson
 from pydantic import ConfigDict, Field, TypeAdapter, with_config
 from typing_extensions import TypedDict
 
@@ -177,8 +178,11 @@ ANSWER: TypeAdapter[GraspAnswer] = TypeAdapter(GraspAnswer)
 
 
 def answer_json(answer: GraspAnswer) -> bytes:
-    """The answer as JSON by its schema (non-finite floats as null, as JSON has none)."""
-    return ANSWER.dump_json(answer)
+    """The answer as JSON (non-finite floats as null, as JSON has none), by orjson: the
+    answer is plain dicts, lists, floats and strings of the schema above, which orjson writes
+    in half the time of :data:`ANSWER`'s serialiser (``tests/core/test_answer.py`` checks
+    that the two agree)."""
+    return orjson.dumps(answer, option=orjson.OPT_SERIALIZE_NUMPY)
 
 
 @dataclass(frozen=True, slots=True)

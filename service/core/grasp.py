@@ -10,7 +10,7 @@ returns a :class:`Deferred` instead, so a server can run the search off its even
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -32,7 +32,6 @@ from service.core.quality import QualityParams
 from service.core.solver import STATUS_TEXT
 from service.core.tables import (
     GraspTable,
-    climb_configuration,
     optimal_with_table,
     search_configuration,
     table_configurations,
@@ -177,23 +176,25 @@ def table_grasp(
     ``execution``: the request's, default the hand's). With ``full_search=False`` a query
     whose climb misses comes back :class:`Deferred`."""
     h, w = float(height), float(width)
-    region, solved = table.solve_one(h, w)
+    used = table.model.execution if execution is None else execution
+    found = table.answer_one(h, w, used)
+    region = found.code
     if region < 0:
         return (
             _outside_grid(table, h, w) if region == OUTSIDE_GRID
             else _outside_domain(table, h, w) if region == OUTSIDE_DOMAIN
             else _no_region(table, h, w)
         )  # fmt: skip
-    row = solved.tolist()
-    if not row_valid(row, h):
-        climbed = climb_configuration(table, h, w, solved).tolist()
-        if not row_valid(climbed, h):
-            deferred = Deferred(table, h, w, region, row, pose, execution)
-            return finish_search(deferred) if full_search else deferred
-        row = climbed
+    if found.answer is None or found.postures is None:  # neither the row nor its climb
+        deferred = Deferred(table, h, w, region, found.row.tolist(), pose, execution)
+        return finish_search(deferred) if full_search else deferred
+    row = found.answer.tolist()
+    n = len(table.model.actuated_joint_names)
+    postures = Postures.from_rows(found.postures.tolist(), row[ik.Q0 : ik.Q0 + n])
     return row_answer(
         table.model, row, h, w, method="table", table_version=table.version, region=region,
-        pose=pose, execution=execution, physics=table.region_physics(region, execution),
+        pose=pose, execution=used, physics=table.region_physics(region, execution),
+        postures=postures,
     )  # fmt: skip
 
 
@@ -217,37 +218,54 @@ def table_grasps(
     threads: int = 1,
     executions: Sequence[Execution | None] | None = None,
 ) -> list[GraspAnswer | Refusal]:
-    """Many objects by the table: one vectorised solve (refined where needed) for all, and
-    one compiled pass for their postures."""
+    """Many objects by the table (:func:`iter_table_grasps`, as a list)."""
+    return list(iter_table_grasps(table, heights, widths, poses, threads, executions))
+
+
+def iter_table_grasps(
+    table: GraspTable,
+    heights: Sequence[float],
+    widths: Sequence[float],
+    poses: Sequence[Pose | None] | None = None,
+    threads: int = 1,
+    executions: Sequence[Execution | None] | None = None,
+) -> Iterator[GraspAnswer | Refusal]:
+    """Many objects by the table: one vectorised solve (refined where needed) for all and
+    one compiled pass for their postures, then each answer built as it is taken, in order.
+
+    Why lazily: a caller that serialises each answer as it comes (``POST /grasp/batch``)
+    never holds 10,000 answers (about a million containers) at once, which would make the
+    garbage collector walk them all while holding the GIL, stalling every other request."""
     h = np.asarray(heights, dtype=float)
     w = np.asarray(widths, dtype=float)
-    out: list[GraspAnswer | Refusal | None] = [None] * h.size
     where = table.locate_many(h, w)
     in_grid = where.in_grid
     feasible = where.feasible & in_grid
     go = feasible & (where.region >= 0)
-    for k in np.flatnonzero(~go).tolist():
-        hk, wk = float(h[k]), float(w[k])
-        out[k] = (
-            _outside_grid(table, hk, wk) if not in_grid[k]
-            else _outside_domain(table, hk, wk) if not feasible[k]
-            else _no_region(table, hk, wk)
-        )  # fmt: skip
     todo = np.flatnonzero(go)
+    position = np.full(h.size, -1, dtype=np.int64)
+    position[todo] = np.arange(todo.size)
     if todo.size:
         configs, _ = table_configurations(table, h[todo], w[todo], threads=threads)
         asked = [None] * todo.size if executions is None else [executions[k] for k in todo.tolist()]
         used = [table.model.execution if e is None else e for e in asked]
         postures = many_postures(table.model, configs.rows, h[todo], w[todo], used)
-        for n, (k, row) in enumerate(zip(todo.tolist(), configs.rows.tolist(), strict=True)):
-            region = int(where.region[k])
-            out[k] = row_answer(
-                table.model, row, float(h[k]), float(w[k]), method="table",
-                table_version=table.version, region=region,
-                pose=None if poses is None else poses[k], execution=used[n],
-                physics=table.region_physics(region, used[n]), postures=postures[n],
+    for k, n in enumerate(position.tolist()):
+        hk, wk = float(h[k]), float(w[k])
+        if n < 0:
+            yield (
+                _outside_grid(table, hk, wk) if not in_grid[k]
+                else _outside_domain(table, hk, wk) if not feasible[k]
+                else _no_region(table, hk, wk)
             )  # fmt: skip
-    return [item for item in out if item is not None]
+            continue
+        region = int(where.region[k])
+        yield row_answer(
+            table.model, configs.rows[n].tolist(), hk, wk, method="table",
+            table_version=table.version, region=region,
+            pose=None if poses is None else poses[k], execution=used[n],
+            physics=table.region_physics(region, used[n]), postures=postures[n],
+        )  # fmt: skip
 
 
 def optimal_grasp(
@@ -286,6 +304,7 @@ __all__ = [
     "Refusal",
     "finish_search",
     "invalid_reason",
+    "iter_table_grasps",
     "optimal_grasp",
     "row_answer",
     "table_grasp",

@@ -115,7 +115,7 @@ class HandModel:
     @property
     def actuated_joint_names(self) -> list[str]:
         """The revolute joints in file order: the order of every joint vector in answers."""
-        return [j.name for j in self.joints if j.type == "revolute"]
+        return list(derived(self, "_actuated_names", _actuated_names))
 
     @property
     def grasping_fingers(self) -> tuple[FingerSpec, ...]:
@@ -235,6 +235,10 @@ def derived(model: HandModel, key: str, build: Callable[[HandModel], T]) -> T:
         cached = build(model)
         object.__setattr__(model, key, cached)
     return cached
+
+
+def _actuated_names(model: HandModel) -> tuple[str, ...]:
+    return tuple(j.name for j in model.joints if j.type == "revolute")
 
 
 def _triple(values: Any) -> Vec3:

@@ -757,7 +757,7 @@ class PostureBatch:
         return Postures.from_rows(self.rows[k].tolist(), self.grasp[k].tolist())
 
 
-def _execution_values(execution: Execution) -> tuple[float, float, float]:
+def execution_values(execution: Execution) -> tuple[float, float, float]:
     """(clearance, force, stiffness), checked: plain floats, as one answer's path can afford."""
     c, f, k = float(execution.clearance), float(execution.force), float(execution.stiffness)
     if not (math.isfinite(c) and math.isfinite(f) and math.isfinite(k)):
@@ -778,7 +778,7 @@ def grasp_postures(
     and ``service.core.grasp`` produce); ``ValueError`` for an unsolved row."""
     kin = kinematics_for(model)
     fa = finger_arrays_for(model)
-    clearance, force, stiffness = _execution_values(execution)
+    clearance, force, stiffness = execution_values(execution)
     if row[ik.STATUS] != ik.OK:
         raise ValueError("the row holds no solved configuration")
     n = len(kin.joints)
@@ -809,14 +809,14 @@ def many_postures(
     h = np.ascontiguousarray(np.broadcast_to(np.asarray(heights, dtype=float), r.shape[:1]))
     w = np.ascontiguousarray(np.broadcast_to(np.asarray(widths, dtype=float), r.shape[:1]))
     if isinstance(executions, Execution):
-        values = np.tile(_execution_values(executions), (r.shape[0], 1))
+        values = np.tile(execution_values(executions), (r.shape[0], 1))
     elif len(executions) != r.shape[0]:
         raise ValueError(f"{len(executions)} execution parameter sets for {r.shape[0]} answers")
     else:
         checked: dict[int, tuple[float, float, float]] = {}  # a batch shares a few sets
         for e in executions:
             if id(e) not in checked:
-                checked[id(e)] = _execution_values(e)
+                checked[id(e)] = execution_values(e)
         values = np.array([checked[id(e)] for e in executions]).reshape(-1, 3)
     out = np.empty((r.shape[0], postures_row_size(n)))
     postures_many(kin.arrays, fa, r, h, w, values, out)
@@ -828,6 +828,7 @@ __all__ = [
     "FingerArrays",
     "PostureBatch",
     "Postures",
+    "execution_values",
     "finger_arrays_for",
     "grasp_postures",
     "many_postures",

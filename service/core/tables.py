@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -18,6 +19,7 @@ import numpy as np
 from service.core.answer import PhysicsSummary
 from service.core.hand_model import Execution, HandModel
 from service.core.ik import REF, row_size
+from service.core.kinematics import kinematics_for
 from service.core.lookup import (
     TableArrays,
     locate,
@@ -26,10 +28,16 @@ from service.core.lookup import (
     table_solve_many,
     table_solve_one,
 )
+from service.core.postures import (
+    execution_values,
+    finger_arrays_for,
+    postures_row_size,
+)
 from service.core.quality import QualityParams
 from service.core.search import SearchParams, optimal_configurations
 from service.core.solver import Configurations, check_sizes
 from service.core.structure import FloatArray, HandArrays, arrays_for_model
+from service.core.table_path import CLIMBED, NOT_VALID, pack, table_solve_postures
 
 
 @dataclass(frozen=True)
@@ -205,6 +213,36 @@ class GraspTable:
         )
         return int(code), row
 
+    @cached_property
+    def packed(self) -> Any:
+        """The compiled table path's arrays (:func:`service.core.table_path.pack`), made at
+        the first :meth:`answer_one`: a build, which never calls it, does not pay for the
+        first typed list's compilation."""
+        return pack(
+            self.arrays,  # type: ignore[attr-defined]
+            self.hand_arrays,
+            self.decay,  # type: ignore[attr-defined]
+            kinematics_for(self.model).arrays,
+            finger_arrays_for(self.model),
+        )
+
+    def answer_one(self, height: float, width: float, execution: Execution) -> TablePath:
+        """A request's whole table path in one compiled call (:mod:`service.core.table_path`):
+        :meth:`solve_one`; where its row is not valid, :func:`climb_configuration`'s climb;
+        the postures of the valid row under ``execution``."""
+        clearance, force, stiffness = execution_values(execution)
+        size = self.row_size
+        out = np.empty(2 * size + postures_row_size(self.hand_arrays.limits.shape[0]))
+        code, found = table_solve_postures(
+            self.packed, float(height), float(width), REFINE_SEARCH.first_step,
+            REFINE_SEARCH.last_step, REFINE_SEARCH.max_evals, clearance, force, stiffness, out,
+        )  # fmt: skip
+        row = out[:size]
+        if code < 0 or found == NOT_VALID:
+            return TablePath(int(code), row, None, False, None)
+        answer = out[size : 2 * size] if found == CLIMBED else row
+        return TablePath(int(code), row, answer, found == CLIMBED, out[2 * size :])
+
     def locate_many(self, heights: object, widths: object) -> Locations:
         """Where each size falls, vectorised over (n,)."""
         h, w = check_sizes(heights, widths)
@@ -232,6 +270,16 @@ class GraspTable:
     def reference_points(self, heights: object, widths: object) -> FloatArray:
         """P_T-C (n, 3) from the region's surfaces; NaN rows where no region holds the size."""
         return self.locate_many(heights, widths).reference
+
+
+class TablePath(NamedTuple):
+    """What :meth:`GraspTable.answer_one` found for one size."""
+
+    code: int  # the region index, or OUTSIDE_GRID, OUTSIDE_DOMAIN, NO_FITTED_REGION (< 0)
+    row: FloatArray  # the table's own row (the full search starts from its P_T-C)
+    answer: FloatArray | None  # the valid row: the table's or the climb's; None if neither
+    climbed: bool
+    postures: FloatArray | None  # the answer's postures row (service.core.postures layout)
 
 
 class Location(NamedTuple):

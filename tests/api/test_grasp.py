@@ -4,6 +4,7 @@ the fast answer builder and scalar lookups against the core's vectorised version
 from __future__ import annotations
 
 import dataclasses
+import json
 from typing import Any
 
 import numpy as np
@@ -14,7 +15,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from service.api.served import Lookup, ServedTable
-from service.core.answer import Pose, grasp_answers
+from service.core.answer import Pose, grasp_answers, row_valid
 from service.core.hand_model import FINGER_ROLES, load_hand
 from service.core.solver import solve_configurations
 from service.core.structure import arrays_for
@@ -372,3 +373,67 @@ def test_every_grasp_body_goes_through_the_route(
         line = f'grasp_http_requests_total{{method="POST",route="/grasp",status="{status}"}}'
         assert f"{line} {float(statuses.count(status))}" in metrics, metrics
     assert 'route="unmatched"' not in metrics.replace('route="unmatched",status="404"', "")
+
+
+def test_one_call_table_path_equals_its_steps(mini_table: GraspTable) -> None:
+    """``table_grasp``'s one compiled call (solve, the climb where the row is not valid, and
+    the postures) gives the answer the separate steps give: ``solve_one``, then
+    ``climb_configuration`` where its row is not valid, then ``grasp_postures``; where the
+    climb misses too, the deferred query starts from the table's own row."""
+    from service.core.grasp import Deferred, row_answer, table_grasp
+    from service.core.postures import grasp_postures
+    from service.core.tables import climb_configuration
+
+    model = mini_table.model
+    heights, widths = random_sizes(400, seed=5, table=mini_table)
+    seen = {"table": 0, "climbed": 0, "deferred": 0}
+    for h, w in zip(heights.tolist(), widths.tolist(), strict=True):
+        region, solved = mini_table.solve_one(h, w)
+        if region < 0:
+            continue
+        row = solved.tolist()
+        got = table_grasp(mini_table, h, w, full_search=False)
+        kind = "table"
+        if not row_valid(row, h):
+            row = climb_configuration(mini_table, h, w, solved).tolist()
+            kind = "climbed"
+            if not row_valid(row, h):
+                assert isinstance(got, Deferred) and got.start == solved.tolist()
+                seen["deferred"] += 1
+                continue
+        postures = grasp_postures(model, row, h, w, model.execution)
+        expected = row_answer(
+            model, row, h, w, method="table", table_version=mini_table.version, region=region,
+            pose=None, execution=None, physics=mini_table.region_physics(region, None),
+            postures=postures,
+        )  # fmt: skip
+        assert got == expected
+        seen[kind] += 1
+    assert seen["table"] >= 100 and seen["climbed"] >= 3, seen
+
+
+def test_answer_json_follows_the_schema(mini_table: GraspTable) -> None:
+    """orjson's bytes are what the schema's own serialiser writes, and a solved answer's
+    validate against the schema; an unsolved row's NaN postures are null in both."""
+    from service.core.answer import ANSWER, answer_json
+    from service.core.grasp import table_grasp
+
+    heights, widths = random_sizes(20, seed=6, table=mini_table)
+    rng = np.random.default_rng(1)
+    answers: list[Any] = []
+    for h, w in zip(heights.tolist(), widths.tolist(), strict=True):
+        world = random_pose(rng)
+        pose = Pose.from_position_quaternion(world["position"], world["orientation"])
+        for p in (None, pose):
+            answer = table_grasp(mini_table, h, w, pose=p)
+            if isinstance(answer, dict):
+                answers.append(answer)
+    unsolved = solve_configurations(HAND, [0.5], [0.5], np.zeros((1, 3)))
+    answers += grasp_answers(MODEL, unsolved, method="table")
+    assert len(answers) >= 20 and np.isnan(answers[-1]["postures"]["pregrasp"]["position"][0])
+    for answer in answers:
+        data = answer_json(answer)
+        assert json.loads(data) == json.loads(ANSWER.dump_json(answer))
+        if answer["valid"]:
+            ANSWER.validate_json(data, strict=True)
+    assert json.loads(answer_json(answers[-1]))["postures"]["pregrasp"]["position"][0] is None

@@ -3,18 +3,20 @@
 Both read their raw body and validate it with pydantic's JSON parser (``model_validate_json``):
 FastAPI's own body handling (``json.loads``, then validation of the Python objects) costs
 about as much as a whole table query. OpenAPI documents the same models (``openapi_extra``).
-A table query (one compiled call; where its row just misses validity, a short climb, median
-0.3 ms in ``bench/bench_table_query.py``) is answered on the event loop; what takes longer, the
-full search where the climb is not enough, an optimal search and every batch, runs on a worker
-thread (:meth:`AppState.run_heavy`), whose kernels release the GIL.
+A table query (one compiled call, with the short climb where its row just misses validity:
+``bench/bench_table_query.py``) is answered on the event loop; the full search where the climb
+is not enough (~1 ms) runs on a worker thread of the shared pool (:meth:`AppState.run_search`),
+an optimal search and every batch on the heavy requests' threads (:meth:`AppState.run_heavy`);
+their kernels release the GIL. A batch answer is written piece by piece.
 """
 
 from __future__ import annotations
 
+from collections.abc import AsyncIterator
 from functools import partial
 
 from fastapi import APIRouter, Request
-from starlette.responses import Response
+from starlette.responses import Response, StreamingResponse
 
 from service.api.batch import answer_batch
 from service.api.body import parse_json_body
@@ -42,6 +44,20 @@ def _json(payload: bytes) -> Response:
     return Response(payload, media_type="application/json")
 
 
+def _pieces(chunks: list[bytes]) -> Response:
+    """A JSON answer written piece by piece (``batch.batch_chunks``): the loop answers other
+    requests between the pieces of a large one."""
+
+    async def each() -> AsyncIterator[bytes]:
+        for chunk in chunks:
+            yield chunk
+
+    length = str(sum(len(chunk) for chunk in chunks))
+    return StreamingResponse(
+        each(), media_type="application/json", headers={"content-length": length}
+    )
+
+
 @router.post(
     "/grasp",
     response_model=GraspAnswer,
@@ -66,7 +82,7 @@ async def grasp(request: Request) -> Response:
     else:
         result = table_query(state, body)
         if isinstance(result, Deferred):
-            answer = await state.run_heavy(lambda: searched(result))
+            answer = await state.run_search(lambda: searched(result))
         else:
             answer = result
     return _json(answer_json(answer))
@@ -95,6 +111,6 @@ async def grasp_many(request: Request) -> Response:
         threads=state.heavy_threads(),
         ready=state.require_kernels,
     )
-    payload = await state.run_heavy(work)
+    chunks = await state.run_heavy(work)
     request.scope[QUERY_METHOD] = "batch"  # a parsed batch, as /grasp labels parsed queries
-    return _json(payload)
+    return _pieces(chunks)
