@@ -64,6 +64,7 @@ class AppState:
         self._poller: threading.Thread | None = None
         self._late_loads: KernelLoadWatch | None = None
         self._heavy: CapacityLimiter | None = None
+        self._searches: CapacityLimiter | None = None
         self._tune = tune
         self.started_at: datetime = utcnow()
         self._next_build_lock = threading.Lock()
@@ -242,7 +243,7 @@ class AppState:
         return self.settings.heavy_threads or os.cpu_count() or 1
 
     async def run_heavy(self, work: Callable[[], Result]) -> Result:
-        """``work`` (a batch, an optimal search, a refinement) on a worker thread.
+        """``work`` (a batch, an optimal search, a box) on a worker thread.
 
         Its kernels release the GIL, so the event loop answers table queries meanwhile; at most
         ``heavy_threads()`` run at once, so heavy requests queue rather than crowd the CPUs
@@ -254,10 +255,12 @@ class AppState:
 
     async def run_search(self, work: Callable[[], Result]) -> Result:
         """``work``, a table query's full search where its climb missed (0.2% of sizes,
-        ~1 ms, at most a few), on a worker thread of the shared pool: not queued behind the
-        heavy requests (a 10,000-item batch takes a second or more), as a table query must
-        not wait for them."""
-        return await anyio.to_thread.run_sync(work)
+        ~1 ms, at most a few), on a worker thread: at most ``heavy_threads()`` at once, but
+        under a limiter of their own, not queued behind the heavy requests (a 10,000-item
+        batch takes a second or more), as a table query must not wait for them."""
+        if self._searches is None:  # made here: a limiter belongs to the running event loop
+            self._searches = CapacityLimiter(self.heavy_threads())
+        return await anyio.to_thread.run_sync(work, limiter=self._searches)
 
     def served(self, hand: str) -> ServedTable | None:
         return self.tables.get(hand)

@@ -180,8 +180,8 @@ ANSWER: TypeAdapter[GraspAnswer] = TypeAdapter(GraspAnswer)
 def answer_json(answer: GraspAnswer) -> bytes:
     """The answer as JSON (non-finite floats as null, as JSON has none), by orjson: the
     answer is plain dicts, lists, floats and strings of the schema above, which orjson writes
-    in half the time of :data:`ANSWER`'s serialiser (``tests/core/test_answer.py`` checks
-    that the two agree)."""
+    in half the time of :data:`ANSWER`'s serialiser (``tests/api/test_grasp.py`` checks
+    that the two write the same bytes)."""
     return orjson.dumps(answer, option=orjson.OPT_SERIALIZE_NUMPY)
 
 

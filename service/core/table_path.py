@@ -7,9 +7,7 @@ set-up for one size) on top of its ~4 µs a solve, and each compiled entry costs
 Why the table's arrays travel packed in a one-item ``numba.typed.List``: numba unboxes every
 array it is handed at every call, and the table, the hand's solver, kinematics and finger
 arrays are about 50 arrays (~25 µs a call on a slow machine, as much as the computation); a
-typed list is handed over as one object (~3-5 µs). Building the first such list in a process
-compiles numba's list methods (about a second, in the warm-up). ``bench/bench_http.py``
-measures the route.
+typed list is handed over as one object (~3-5 µs). ``bench/bench_http.py`` measures the route.
 """
 
 from __future__ import annotations
@@ -34,6 +32,7 @@ CLIMBED = 1  # the climb from it reached a valid row; postures of that
 NOT_VALID = 2  # neither is valid: no postures (the caller goes on to the full search)
 
 
+@njit(cache=True, nogil=True)
 def pack(
     table: TableArrays,
     hand: HandArrays,
@@ -41,8 +40,10 @@ def pack(
     kinematics: KinematicArrays,
     fingers: FingerArrays,
 ) -> Any:
-    """The arrays :func:`table_solve_postures` reads, as its one-item typed list."""
-    packed: Any = List()
+    """The arrays :func:`table_solve_postures` reads, as its one-item typed list. Made in
+    compiled code, which numba caches: made from Python, a typed list of this type compiles
+    its methods in every process (2.6 s), cached they load in about 0.5 s."""
+    packed = List()
     packed.append((table, hand, decay, kinematics, fingers))
     return packed
 

@@ -216,8 +216,7 @@ class GraspTable:
     @cached_property
     def packed(self) -> Any:
         """The compiled table path's arrays (:func:`service.core.table_path.pack`), made at
-        the first :meth:`answer_one`: a build, which never calls it, does not pay for the
-        first typed list's compilation."""
+        the first :meth:`answer_one`: a build, which never calls it, does not load it."""
         return pack(
             self.arrays,  # type: ignore[attr-defined]
             self.hand_arrays,

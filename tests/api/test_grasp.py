@@ -375,45 +375,65 @@ def test_every_grasp_body_goes_through_the_route(
     assert 'route="unmatched"' not in metrics.replace('route="unmatched",status="404"', "")
 
 
-def test_one_call_table_path_equals_its_steps(mini_table: GraspTable) -> None:
+@pytest.mark.parametrize("climb_evaluations", [None, 1])
+def test_one_call_table_path_equals_its_steps(
+    mini_table: GraspTable, monkeypatch: pytest.MonkeyPatch, climb_evaluations: int | None
+) -> None:
     """``table_grasp``'s one compiled call (solve, the climb where the row is not valid, and
     the postures) gives the answer the separate steps give: ``solve_one``, then
-    ``climb_configuration`` where its row is not valid, then ``grasp_postures``; where the
-    climb misses too, the deferred query starts from the table's own row."""
+    ``climb_configuration`` where its row is not valid, then ``grasp_postures`` under the
+    request's execution, posed in the world. Where the climb misses too (every time, with a
+    one-evaluation climb), the deferred query starts from the table's own row."""
+    from service.core import tables
     from service.core.grasp import Deferred, row_answer, table_grasp
+    from service.core.hand_model import Execution
     from service.core.postures import grasp_postures
-    from service.core.tables import climb_configuration
+    from service.core.search import SearchParams
 
+    if climb_evaluations is not None:
+        short = SearchParams(tables.REFINE_SEARCH.first_step, tables.REFINE_SEARCH.last_step, 1)
+        monkeypatch.setattr(tables, "REFINE_SEARCH", short)
     model = mini_table.model
+    asked = Execution(clearance=0.015, force=2.5, stiffness=3.0)
+    rng = np.random.default_rng(7)
     heights, widths = random_sizes(400, seed=5, table=mini_table)
     seen = {"table": 0, "climbed": 0, "deferred": 0}
-    for h, w in zip(heights.tolist(), widths.tolist(), strict=True):
+    for k, (h, w) in enumerate(zip(heights.tolist(), widths.tolist(), strict=True)):
+        execution = asked if k % 2 else None
+        world = random_pose(rng)
+        pose = Pose.from_position_quaternion(world["position"], world["orientation"])
         region, solved = mini_table.solve_one(h, w)
         if region < 0:
             continue
         row = solved.tolist()
-        got = table_grasp(mini_table, h, w, full_search=False)
+        got = table_grasp(mini_table, h, w, pose=pose, full_search=False, execution=execution)
         kind = "table"
         if not row_valid(row, h):
-            row = climb_configuration(mini_table, h, w, solved).tolist()
+            row = tables.climb_configuration(mini_table, h, w, solved).tolist()
             kind = "climbed"
             if not row_valid(row, h):
                 assert isinstance(got, Deferred) and got.start == solved.tolist()
+                assert got.pose == pose and got.execution == execution
                 seen["deferred"] += 1
                 continue
-        postures = grasp_postures(model, row, h, w, model.execution)
+        used = model.execution if execution is None else execution
+        postures = grasp_postures(model, row, h, w, used)
         expected = row_answer(
             model, row, h, w, method="table", table_version=mini_table.version, region=region,
-            pose=None, execution=None, physics=mini_table.region_physics(region, None),
-            postures=postures,
+            pose=pose, execution=execution,
+            physics=mini_table.region_physics(region, execution), postures=postures,
         )  # fmt: skip
         assert got == expected
         seen[kind] += 1
-    assert seen["table"] >= 100 and seen["climbed"] >= 3, seen
+    assert seen["table"] >= 100, seen
+    if climb_evaluations is None:
+        assert seen["climbed"] >= 3, seen
+    else:
+        assert seen["climbed"] == 0 and seen["deferred"] >= 3, seen
 
 
 def test_answer_json_follows_the_schema(mini_table: GraspTable) -> None:
-    """orjson's bytes are what the schema's own serialiser writes, and a solved answer's
+    """orjson writes the bytes the schema's own serialiser writes, and a solved answer's
     validate against the schema; an unsolved row's NaN postures are null in both."""
     from service.core.answer import ANSWER, answer_json
     from service.core.grasp import table_grasp
@@ -433,7 +453,7 @@ def test_answer_json_follows_the_schema(mini_table: GraspTable) -> None:
     assert len(answers) >= 20 and np.isnan(answers[-1]["postures"]["pregrasp"]["position"][0])
     for answer in answers:
         data = answer_json(answer)
-        assert json.loads(data) == json.loads(ANSWER.dump_json(answer))
+        assert data == ANSWER.dump_json(answer)  # the same bytes: key order, number formats
         if answer["valid"]:
             ANSWER.validate_json(data, strict=True)
     assert json.loads(answer_json(answers[-1]))["postures"]["pregrasp"]["position"][0] is None

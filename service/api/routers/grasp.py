@@ -12,6 +12,7 @@ their kernels release the GIL. A batch answer is written piece by piece.
 
 from __future__ import annotations
 
+import asyncio
 from collections.abc import AsyncIterator
 from functools import partial
 
@@ -51,6 +52,7 @@ def _pieces(chunks: list[bytes]) -> Response:
     async def each() -> AsyncIterator[bytes]:
         for chunk in chunks:
             yield chunk
+            await asyncio.sleep(0)  # let the loop answer others even where the socket keeps up
 
     length = str(sum(len(chunk) for chunk in chunks))
     return StreamingResponse(
