@@ -61,7 +61,7 @@ def table_inputs(table: GraspTable, n: int, seed: int, execution: Execution) -> 
         keep = table.feasible(h, w)
         h_list += h[keep].tolist()
         w_list += w[keep].tolist()
-    answers = table_grasps(table, h_list[:n], w_list[:n], executions=[execution] * n)
+    answers = list(table_grasps(table, h_list[:n], w_list[:n], executions=[execution] * n))
     out = []
     for answer in answers:
         if isinstance(answer, Refusal):

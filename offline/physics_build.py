@@ -120,7 +120,7 @@ def check_table_physics(
     heights, widths = grid.heights, grid.widths
     h = [float(heights[i]) for i, _ in picked]
     w = [float(widths[j]) for _, j in picked]
-    answers = table_grasps(table, h, w)
+    answers = list(table_grasps(table, h, w))
     rows: list[dict[str, Any] | None] = [None] * len(picked)
     inputs: list[GraspInputs] = []
     where: list[int] = []

@@ -18,10 +18,10 @@ from service.api.errors import ApiError, ErrorBody, item_error
 from service.api.query import execution_of, pose_of, refused, resolve_hand
 from service.api.schemas import BATCH_RESULTS, BatchResult, GraspBatchRequest, GraspRequest
 from service.api.served import ServedTable
-from service.core.grasp import Refusal, iter_table_grasps
+from service.core.grasp import Refusal, table_grasps
 
 # A result as (item index, status, its JSON by the BatchResult schema). Each answer is
-# serialised as soon as it is built (service.core.grasp.iter_table_grasps): 10,000 answers kept
+# serialised as soon as it is built (service.core.grasp.table_grasps): 10,000 answers kept
 # as dicts (a million containers) would make the collector walk them all, holding the GIL (and
 # the event loop) for a few hundred ms.
 Serialised = tuple[int, int, bytes]
@@ -41,7 +41,7 @@ def grasp_table_batch(
 ) -> list[Serialised]:
     """Table answers for many objects of one hand: one vectorised solve for all of them, each
     answer serialised as it is built."""
-    results = iter_table_grasps(
+    results = table_grasps(
         served.table,
         [r.height for r in requests],
         [r.width for r in requests],
@@ -138,11 +138,6 @@ def batch_chunks(results: list[Serialised]) -> list[bytes]:
         chunks.append(b"".join(group))
     chunks.append(empty[-2:])
     return chunks
-
-
-def batch_json(results: list[Serialised]) -> bytes:
-    """:func:`batch_chunks` in one piece."""
-    return b"".join(batch_chunks(results))
 
 
 def answer_batch(

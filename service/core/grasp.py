@@ -217,21 +217,10 @@ def table_grasps(
     poses: Sequence[Pose | None] | None = None,
     threads: int = 1,
     executions: Sequence[Execution | None] | None = None,
-) -> list[GraspAnswer | Refusal]:
-    """Many objects by the table (:func:`iter_table_grasps`, as a list)."""
-    return list(iter_table_grasps(table, heights, widths, poses, threads, executions))
-
-
-def iter_table_grasps(
-    table: GraspTable,
-    heights: Sequence[float],
-    widths: Sequence[float],
-    poses: Sequence[Pose | None] | None = None,
-    threads: int = 1,
-    executions: Sequence[Execution | None] | None = None,
 ) -> Iterator[GraspAnswer | Refusal]:
-    """Many objects by the table: one vectorised solve (refined where needed) for all and
-    one compiled pass for their postures, then each answer built as it is taken, in order.
+    """Many objects by the table, lazily: one vectorised solve (refined where needed) for all
+    and one compiled pass for their postures at the first answer taken, then each answer
+    built as it is taken, in order (``list(...)`` for them all).
 
     Why lazily: a caller that serialises each answer as it comes (``POST /grasp/batch``)
     never holds 10,000 answers (about a million containers) at once, which would make the
@@ -304,7 +293,6 @@ __all__ = [
     "Refusal",
     "finish_search",
     "invalid_reason",
-    "iter_table_grasps",
     "optimal_grasp",
     "row_answer",
     "table_grasp",

@@ -107,7 +107,7 @@ def _run_online_path(hand: HandModel) -> float:
     optimal_configurations(hand, [h], [w], starts=ref)  # the refinement's climb
     optimal_with_table(table, hand, [h], [w], QualityParams())
     table_grasp(table, h, w)
-    table_grasps(table, [h, h], [w, w])
+    list(table_grasps(table, [h, h], [w, w]))
     # a box's support-plane check (POST /grasp/box)
     lowest_above(hand, [[0.0] * len(hand.actuated_joint_names)], [[0.0, 0.0, 1.0]], [0.0])
     row = table.solve_one(h, w)[1].tolist()
