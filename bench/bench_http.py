@@ -6,6 +6,7 @@ uvicorn with one worker and the same settings, measured in the same run. Run fro
 repository root::
 
     .venv/bin/python bench/bench_http.py [--requests 20000] [--connections 16] [--rounds 3]
+                                         [--constant]
 
 It builds the default table set (the paper's grid, 40,000 samples, a few seconds) with the
 offline builder into a temporary SQLite store, starts
@@ -13,7 +14,8 @@ offline builder into a temporary SQLite store, starts
 up, then alternates rounds between them with a raw asyncio keep-alive HTTP/1.1 client (less
 client overhead than an HTTP library, so the servers are what is measured). Reported:
 throughput and p50/p99 latency per server, the ratio, batch grasps per second, and each
-server's resident memory.
+server's resident memory. With ``--constant`` a third server answers every table query with
+one constant answer (``serve_constant``), which parts the HTTP path's cost from the core's.
 """
 
 from __future__ import annotations
@@ -69,6 +71,25 @@ def serve_trivial(port: int) -> None:
         access_log=False,
         log_level="warning",
     )
+
+
+def serve_constant() -> None:
+    """``python -m service`` whose table queries all answer the first answer it computed:
+    ``POST /grasp``'s HTTP path (parsing, routing, middleware, metrics, a full-size answer's
+    serialisation and sending) without the core's work, to tell the two costs apart."""
+    from service.__main__ import main as serve
+    from service.api.routers import grasp as route
+
+    real = route.table_query
+    first: list[Any] = []
+
+    def constant(state: Any, body: Any) -> Any:
+        if not first:
+            first.append(real(state, body))
+        return first[0]
+
+    route.table_query = constant  # type: ignore[assignment]
+    serve()
 
 
 # --- servers ---------------------------------------------------------------------------------
@@ -221,10 +242,19 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--resolution", type=float, default=0.001, help="table grid step, m")
     parser.add_argument("--batch-items", type=int, default=1000)
+    parser.add_argument(
+        "--constant",
+        action="store_true",
+        help="also serve POST /grasp with one constant answer: its HTTP path without the core",
+    )
     parser.add_argument("--serve-trivial", type=int, metavar="PORT", help=argparse.SUPPRESS)
+    parser.add_argument("--serve-constant", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.serve_trivial:
         serve_trivial(args.serve_trivial)
+        return
+    if args.serve_constant:
+        serve_constant()
         return
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -242,11 +272,19 @@ def main() -> None:
         trivial = start(
             [sys.executable, __file__, "--serve-trivial", str(trivial_port)], env, trivial_port
         )
+        procs = {"grasp": ours, "trivial": trivial}
+        servers = {"grasp": ours_port, "trivial": trivial_port}
+        if args.constant:
+            servers["constant"] = free_port()
+            procs["constant"] = start(
+                [sys.executable, __file__, "--serve-constant"],
+                {**env, "GRASP_PORT": str(servers["constant"])},
+                servers["constant"],
+            )
         try:
             sizes = feasible_sizes(ours_port, 64)
             bodies = [request("/grasp", json.dumps(s).encode()) for s in sizes]
-            servers = {"grasp": ours_port, "trivial": trivial_port}
-            pids = {"grasp": ours.pid, "trivial": trivial.pid}
+            pids = {name: proc.pid for name, proc in procs.items()}
             for port in servers.values():  # warm-up: JIT caches, allocator, connections
                 drive(port, bodies, 2000, args.connections)
             results: dict[str, list[dict[str, Any]]] = {name: [] for name in servers}
@@ -257,9 +295,9 @@ def main() -> None:
                     run["cpu_us"] = (cpu_seconds(pids[name]) - cpu) / args.requests * 1e6
                     results[name].append(run)
             batch = batch_rate(ours_port, sizes, args.batch_items, repeat=5)
-            memory = {"grasp": rss_mb(ours.pid), "trivial": rss_mb(trivial.pid)}
+            memory = {name: rss_mb(pid) for name, pid in pids.items()}
         finally:
-            for proc in (ours, trivial):
+            for proc in procs.values():
                 proc.send_signal(signal.SIGTERM)
                 proc.wait(timeout=30)
 
@@ -287,6 +325,12 @@ def main() -> None:
         f"  ratio POST /grasp / trivial: {summary['grasp'] / summary['trivial']:.1%} "
         f"(target >= 80%)"
     )
+    if args.constant:
+        cpu = {n: statistics.median(r["cpu_us"] for r in results[n]) for n in results}
+        print(
+            f"  ratio constant answer / trivial: {summary['constant'] / summary['trivial']:.1%};"
+            f" the core's work in the server: {cpu['grasp'] - cpu['constant']:.0f} us/request"
+        )
     print(f"  batch of {args.batch_items}: {batch:,.0f} grasps/s")
 
 

@@ -13,11 +13,12 @@ import threading
 import time
 from collections.abc import Callable
 
+import numpy as np
 from numba.core import event
 
+from service.core.boxgrasp import Box, Support, box_grasps
 from service.core.grasp import Deferred, finish_search, optimal_grasp, table_grasp, table_grasps
 from service.core.hand_model import HandModel, load_hand
-from service.core.kinematics import lowest_above
 from service.core.quality import QualityParams
 from service.core.search import initial_references, optimal_configurations
 from service.core.structure import arrays_for_model
@@ -108,8 +109,9 @@ def _run_online_path(hand: HandModel) -> float:
     optimal_with_table(table, hand, [h], [w], QualityParams())
     table_grasp(table, h, w)
     list(table_grasps(table, [h, h], [w, w]))
-    # a box's support-plane check (POST /grasp/box)
-    lowest_above(hand, [[0.0] * len(hand.actuated_joint_names)], [[0.0, 0.0, 1.0]], [0.0])
+    # POST /grasp/box's one compiled search (its support-plane branch included)
+    box = Box(np.array([h, w, w]), np.eye(3), np.zeros(3))
+    box_grasps(table, box, support=Support(np.array([0.0, 0.0, 1.0]), -h))
     row = table.solve_one(h, w)[1].tolist()
     finish_search(Deferred(table, h, w, 0, row, None))
     optimal_grasp(hand, table, h, w, QualityParams())

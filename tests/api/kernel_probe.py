@@ -47,6 +47,13 @@ def main(url: str) -> None:
                 "/grasp", json={"height": 0.03, "width": 0.04, "method": "optimal"}
             ).status_code
         )
+        box = {"size": [0.05, 0.1, 0.06], "pose": {"position": [0, 0, 0.03],
+                                                   "orientation": [0, 0, 0, 1]}}  # fmt: skip
+        statuses.append(
+            client.post(
+                "/grasp/box", json={"box": box, "support": {"normal": [0, 0, 1], "offset": 0}}
+            ).status_code
+        )
         watch.stop()
         metric = client.get("/metrics").text
     late = "grasp_kernel_loads_after_ready_total 0.0" not in metric

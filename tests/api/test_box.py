@@ -134,6 +134,48 @@ def test_random_boxes_give_grasps_on_their_faces_above_the_support(
     assert answered >= 8
 
 
+def test_candidates_are_ranked_and_are_the_tables_own_answers(shared_client: TestClient) -> None:
+    """Every candidate is the table's answer for its (depth, width), as ``POST /grasp`` gives
+    it, and the candidates come by Q (to 1e-3), then depth, then support clearance."""
+    rng = np.random.default_rng(3)
+    seen = 0
+    for n in range(24):
+        box = _random_box(rng)
+        body: dict[str, Any] = {"box": box, "max_candidates": 24, "symmetric": "all"}
+        if n % 2:
+            body["support"] = _resting_support(box)
+        r = shared_client.post("/grasp/box", json=body)
+        if r.status_code == 422:
+            continue
+        candidates = r.json()["candidates"]
+        for a, b in itertools.pairwise(candidates):
+            qa, qb = round(a["q"] / 1e-3), round(b["q"] / 1e-3)
+            assert qa >= qb
+            if qa == qb:
+                assert a["depth"] >= b["depth"]
+                if a["depth"] == b["depth"] and n % 2:
+                    assert a["support_clearance"] >= b["support_clearance"] - 1e-9
+        frames = [tuple(c["box_axes"].values()) for c in candidates]
+        assert len(set(frames)) == len(frames)  # one depth per frame
+        for c in candidates:
+            one = shared_client.post("/grasp", json={"height": c["depth"], "width": c["width"]})
+            assert one.status_code == 200, one.json()
+            table = one.json()
+            assert c["answer"]["quality"] == table["quality"]
+            assert c["answer"]["joints"] == table["joints"]
+            assert c["answer"]["postures"] == table["postures"]
+            seen += 1
+    assert seen >= 20
+
+
+def test_a_box_too_thin_for_any_grasp_plane_is_refused(shared_client: TestClient) -> None:
+    box = {"size": [0.005, 0.006, 0.007], "pose": {"position": [0, 0, 0],
+                                                  "orientation": [0, 0, 0, 1]}}  # fmt: skip
+    r = shared_client.post("/grasp/box", json={"box": box})
+    assert r.status_code == 422 and r.json()["error"] == "ungraspable"
+    assert "5 × 6 × 7 mm is too thin" in r.json()["message"], r.json()
+
+
 def test_a_box_on_a_table_is_never_taken_through_the_table(shared_client: TestClient) -> None:
     box = {"size": [0.05, 0.1, 0.06], "pose": {"position": [0.3, 0.0, 0.03],
                                                "orientation": [0, 0, 0, 1]}}  # fmt: skip

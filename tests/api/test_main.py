@@ -87,8 +87,8 @@ def test_several_workers_on_an_empty_store_start_exactly_one_first_build(tmp_pat
 
 
 def test_no_kernel_is_compiled_or_loaded_after_ready(seeded_url: str) -> None:
-    """In a fresh process: once /readyz says ready, table, refined, batch and optimal queries
-    make numba neither compile nor load anything."""
+    """In a fresh process: once /readyz says ready, table, refined, batch, optimal and box
+    queries make numba neither compile nor load anything."""
     probe = Path(__file__).with_name("kernel_probe.py")
     out = subprocess.run(
         [sys.executable, str(probe), seeded_url], cwd=ROOT, capture_output=True, text=True,
