@@ -78,14 +78,17 @@ def serve_constant() -> None:
     ``POST /grasp``'s HTTP path (parsing, routing, middleware, metrics, a full-size answer's
     serialisation and sending) without the core's work, to tell the two costs apart."""
     from service.__main__ import main as serve
+    from service.api.query import searched
     from service.api.routers import grasp as route
+    from service.core.grasp import Deferred
 
     real = route.table_query
     first: list[Any] = []
 
     def constant(state: Any, body: Any) -> Any:
         if not first:
-            first.append(real(state, body))
+            answer = real(state, body)
+            first.append(searched(answer) if isinstance(answer, Deferred) else answer)
         return first[0]
 
     route.table_query = constant  # type: ignore[assignment]
@@ -267,6 +270,7 @@ def main() -> None:
             "GRASP_PORT": str(ours_port),
             "GRASP_BUILD_ON_START": "false",
             "GRASP_LOG_LEVEL": "warning",
+            "GRASP_WORKERS": "1",  # serve_constant's patch holds in this process only
         }
         ours = start([sys.executable, "-m", "service"], env, ours_port)
         trivial = start(
@@ -274,14 +278,14 @@ def main() -> None:
         )
         procs = {"grasp": ours, "trivial": trivial}
         servers = {"grasp": ours_port, "trivial": trivial_port}
-        if args.constant:
-            servers["constant"] = free_port()
-            procs["constant"] = start(
-                [sys.executable, __file__, "--serve-constant"],
-                {**env, "GRASP_PORT": str(servers["constant"])},
-                servers["constant"],
-            )
         try:
+            if args.constant:
+                servers["constant"] = free_port()
+                procs["constant"] = start(
+                    [sys.executable, __file__, "--serve-constant"],
+                    {**env, "GRASP_PORT": str(servers["constant"])},
+                    servers["constant"],
+                )
             sizes = feasible_sizes(ours_port, 64)
             bodies = [request("/grasp", json.dumps(s).encode()) for s in sizes]
             pids = {name: proc.pid for name, proc in procs.items()}

@@ -102,10 +102,12 @@ def _placement(
     axes = FRAME_AXES[frame]
     for i in range(3):
         for j in range(3):
+            # 0.0 first: a sum of three -0.0 products is -0.0, which JSON would write
             rot[i, j] = (
-                box_rot[i, 0] * axes[0, j]
+                0.0
+                + box_rot[i, 0] * axes[0, j]
                 + box_rot[i, 1] * axes[1, j]
-                + (box_rot[i, 2] * axes[2, j])
+                + box_rot[i, 2] * axes[2, j]
             )
     below_face = 0.5 * size[PAIR_APPROACH[FRAME_PAIR[frame]]] - depth
     for i in range(3):
@@ -134,8 +136,7 @@ def _plane_in_root(
     wr = row[WROT : WROT + 9]
     for i in range(3):
         n_root[i] = wr[i] * n_obj[0] + wr[3 + i] * n_obj[1] + wr[6 + i] * n_obj[2]
-        off_root -= n_obj[i] * row[WPOS + i]
-    return off_root
+    return off_root - (n_obj[0] * row[WPOS] + n_obj[1] * row[WPOS + 1] + n_obj[2] * row[WPOS + 2])
 
 
 @njit(cache=True, nogil=True)
@@ -199,7 +200,8 @@ def _ranked(rows: FloatArray, h: FloatArray, on_faces: np.ndarray) -> tuple[Any,
     for m in range(n):
         k_of[m] = FRAME_PAIR[cand[m] // DEPTHS] * DEPTHS + cand[m] % DEPTHS
         q_rank[m] = np.int64(np.rint(rows[k_of[m], QUAL] / Q_TIE))
-    for m in range(1, n):  # insertion sort: at most N_CANDIDATES, mostly in order already
+    # insertion sort: at most N_CANDIDATES, and numba's argsort takes no compound key
+    for m in range(1, n):
         c, k, r = cand[m], k_of[m], q_rank[m]
         j = m - 1
         while j >= 0 and _before(r, h[k], c, q_rank[j], h[k_of[j]], cand[j]):
@@ -223,7 +225,7 @@ def box_search(
     offset: float,
     max_candidates: int,
     dedupe: bool,
-    clearance: float,
+    pregrasp_clearance: float,
     force: float,
     stiffness: float,
 ) -> tuple[Any, ...]:
@@ -232,10 +234,12 @@ def box_search(
     ``max_candidates``: one per frame, or per (width axis, approach axis) with ``dedupe``;
     with ``has_support``, only those above the plane ``normal · p = offset``.
 
+    ``pregrasp_clearance``, ``force``, ``stiffness``: the execution's (``Execution``).
+
     Returns (status: FOUND or why none, the sizes' h, w, codes (region, a negative refusal
     or NOT_TRIED) and rows, then per grasp found in rank order: its size k, frame, support
     clearance (inf without a support), postures row, world-from-O rotation and position; and
-    the best clearance seen (for NONE_CLEAR))."""
+    for NONE_CLEAR the best support clearance of any candidate)."""
     t, hand, decay, kin, fa = packed[0]
     n = hand.limits.shape[0]
     h, w, exists = _sizes(size, h0, h1, min_below)
@@ -255,7 +259,7 @@ def box_search(
         status = NONE_ON_FACES if any_valid else NONE_VALID
         if on_faces.any():
             cand, k_of, q_rank = _ranked(rows, h, on_faces)
-            ctx = (kin, fa, rows, h, w, clearance, force, stiffness)
+            ctx = (kin, fa, rows, h, w, pregrasp_clearance, force, stiffness)
             placed = (size, box_rot, centre)
             if has_support:
                 count, best = _first_clear_per_key(
@@ -299,7 +303,7 @@ def _solve_sizes(
         half = 0.5 * size[PAIR_ALONG[k // DEPTHS]] + 1e-12
         on_faces[k] = True
         for f in range(4):
-            if abs(r[CONT + 3 * f + 1]) > half:
+            if not abs(r[CONT + 3 * f + 1]) <= half:
                 on_faces[k] = False
     return any_valid, on_faces
 
@@ -327,7 +331,7 @@ def _keep(
 def _first_per_key(ctx: Any, placed: Any, cand: Any, k_of: Any, dedupe: bool, found: Any) -> int:
     """Without a support every candidate clears: the first of each key (frame, or pair
     with ``dedupe``) in rank order is its grasp. Returns how many ``found`` holds."""
-    kin, fa, rows, h, w, clearance, force, stiffness = ctx
+    kin, fa, rows, h, w, pregrasp_clearance, force, stiffness = ctx
     size, box_rot, centre = placed
     postures = np.empty(found[3].shape[1])
     world_rot = np.empty((3, 3))
@@ -343,7 +347,7 @@ def _first_per_key(ctx: Any, placed: Any, cand: Any, k_of: Any, dedupe: bool, fo
             continue
         done[key] = True
         k = k_of[p]
-        postures_one(kin, fa, rows[k], h[k], w[k], clearance, force, stiffness, postures)
+        postures_one(kin, fa, rows[k], h[k], w[k], pregrasp_clearance, force, stiffness, postures)
         _placement(box_rot, centre, size, frame, h[k], world_rot, world_pos)
         _keep(k, frame, np.inf, postures, world_rot, world_pos, found, count)
         count += 1
@@ -367,7 +371,7 @@ def _first_clear_per_key(
     grasp posture clears the plane), which break the group's ties, then the enumeration
     order; the first of each key that clears is its grasp. Returns (how many ``found``
     holds, the best clearance of all evaluated)."""
-    kin, fa, rows, h, w, clearance, force, stiffness = ctx
+    kin, fa, rows, h, w, pregrasp_clearance, force, stiffness = ctx
     size, box_rot, centre = placed
     m = cand.shape[0]
     n = kin.limits.shape[0]
@@ -377,7 +381,7 @@ def _first_clear_per_key(
     posture_rows = np.empty((m, found[3].shape[1]))
     world_rot, world_pos = np.empty((m, 3, 3)), np.empty((m, 3))
     n_obj, n_root, off_root = np.empty((m, 3)), np.empty((m, 3)), np.empty(m)
-    pending = np.zeros(m, dtype=np.bool_)  # the clearance of the grasp posture alone
+    pending = np.zeros(m, dtype=np.bool_)  # gaps holds the grasp posture's (< 0) alone
     done = np.zeros(N_FRAMES, dtype=np.bool_)
     count, best, start = 0, -np.inf, 0
     while start < m and count < found[0].shape[0]:
@@ -397,7 +401,7 @@ def _first_clear_per_key(
             if gaps[p] < 0.0:  # through the plane already: its pre-grasp cannot change that
                 pending[p] = True
                 continue
-            postures_one(kin, fa, rows[k], h[k], w[k], clearance, force, stiffness,
+            postures_one(kin, fa, rows[k], h[k], w[k], pregrasp_clearance, force, stiffness,
                          posture_rows[p])  # fmt: skip
             gaps[p] = _pregrasp_clearance(kin, rows[k], posture_rows[p], gaps[p], n_obj[p],
                                           n_root[p], off_root[p], q, rot, pos)  # fmt: skip
@@ -414,10 +418,10 @@ def _first_clear_per_key(
                   count)  # fmt: skip
             count += 1
         start = stop
-    if count == 0:  # the refusal names the best clearance: the whole of the pending ones'
+    if count == 0:  # nothing passed: the refusal names the best whole clearance
         for j in np.flatnonzero(pending):
             k = k_of[j]
-            postures_one(kin, fa, rows[k], h[k], w[k], clearance, force, stiffness,
+            postures_one(kin, fa, rows[k], h[k], w[k], pregrasp_clearance, force, stiffness,
                          posture_rows[j])  # fmt: skip
             best = max(best, _pregrasp_clearance(kin, rows[k], posture_rows[j], gaps[j],
                                                  n_obj[j], n_root[j], off_root[j], q, rot,

@@ -19,12 +19,13 @@ anywhere on the approach (checked at both ends of the straight approach, where t
 a plane is extreme). Ranking: Q (to 1e-3), then the deeper grasp (more of the box in the hand),
 then the larger clearance above the support plane, then the enumeration order; one depth per
 frame. Without a support plane only the answered candidates' postures are computed; with one,
-the postures and clearances are evaluated in rank order, one group of equal (Q, depth) at
-a time and only for frames (or symmetry classes) still without a grasp, until enough
-candidates pass. The box's
-180° symmetries map the four sign choices of one (width axis, approach axis) onto each other
-(the same Q, mirrored hands): ``dedupe`` keeps the best; clearances within
-``CLEARANCE_TIE`` tie, so round-off never picks between mirror images.
+the clearances are evaluated in rank order, one group of equal (Q, depth) at a time and only
+for frames (or symmetry classes) still without a grasp, until enough candidates pass; a
+candidate's grasp posture first, its pre-grasp (and postures) only where that clears the
+plane. The box's 180° symmetries map the four sign choices of one (width axis, approach axis)
+onto each other (the same Q, mirrored hands): ``dedupe`` keeps the best; clearances are
+compared on a grid of ``box_path.CLEARANCE_TIE``, so that round-off does not pick between
+mirror images.
 """
 
 from __future__ import annotations
@@ -111,6 +112,8 @@ def box_grasps(
 ) -> list[BoxGrasp] | BoxRefusal:
     """The ranked grasps of ``box`` by ``table`` (module docstring), at most
     ``max_candidates``, each a full answer in the box's world frame."""
+    if max_candidates < 1:
+        raise ValueError(f"max_candidates must be at least 1, got {max_candidates}")
     model = table.model
     used = model.execution if execution is None else execution
     clearance, force, stiffness = execution_values(used)
@@ -122,7 +125,8 @@ def box_grasps(
             np.ascontiguousarray(box.rot, dtype=float),
             np.ascontiguousarray(box.centre, dtype=float), float(h0), float(h1),
             float(min_below), support is not None,
-            np.ascontiguousarray(plane[0], dtype=float), float(plane[1]), int(max_candidates),
+            np.ascontiguousarray(plane[0], dtype=float), float(plane[1]),
+            min(int(max_candidates), len(FRAMES)),  # never more grasps than frames
             bool(dedupe), clearance, force, stiffness,
         )
     )  # fmt: skip

@@ -216,7 +216,8 @@ class GraspTable:
     @cached_property
     def packed(self) -> Any:
         """The compiled table path's arrays (:func:`service.core.table_path.pack`), made at
-        the first :meth:`answer_one`: a build, which never calls it, does not load it."""
+        the first :meth:`answer_one` or box search: a build, which never calls either, does
+        not load it."""
         return pack(
             self.arrays,  # type: ignore[attr-defined]
             self.hand_arrays,

@@ -109,7 +109,7 @@ def _run_online_path(hand: HandModel) -> float:
     optimal_with_table(table, hand, [h], [w], QualityParams())
     table_grasp(table, h, w)
     list(table_grasps(table, [h, h], [w, w]))
-    # POST /grasp/box's one compiled search (its support-plane branch included)
+    # POST /grasp/box's one compiled search, with a support as the API passes one
     box = Box(np.array([h, w, w]), np.eye(3), np.zeros(3))
     box_grasps(table, box, support=Support(np.array([0.0, 0.0, 1.0]), -h))
     row = table.solve_one(h, w)[1].tolist()

@@ -176,6 +176,50 @@ def test_a_box_too_thin_for_any_grasp_plane_is_refused(shared_client: TestClient
     assert "5 × 6 × 7 mm is too thin" in r.json()["message"], r.json()
 
 
+def test_fewer_candidates_are_the_first_ones_and_dedupe_keeps_each_ways_best(
+    shared_client: TestClient,
+) -> None:
+    rng = np.random.default_rng(8)
+    checked = 0
+    for n in range(16):
+        box = _random_box(rng)
+        body = {"box": box, "support": _resting_support(box)} if n % 2 else {"box": box}
+        asked = shared_client.post("/grasp/box", json={**body, "max_candidates": 24,
+                                                       "symmetric": "all"})  # fmt: skip
+        if asked.status_code == 422:
+            continue
+        every = asked.json()["candidates"]
+        few = shared_client.post("/grasp/box", json={**body, "max_candidates": 2,
+                                                     "symmetric": "all"})  # fmt: skip
+        assert few.json()["candidates"] == every[:2]
+        best_of_way: dict[tuple[str, str], dict[str, Any]] = {}
+        for c in every:
+            best_of_way.setdefault((c["box_axes"]["width"], c["box_axes"]["approach_face"][1]), c)
+        dedupe = shared_client.post("/grasp/box", json={**body, "max_candidates": 24})
+        assert [{**c, "rank": 0} for c in dedupe.json()["candidates"]] == [
+            {**c, "rank": 0} for c in best_of_way.values()
+        ]
+        checked += 1
+    assert checked >= 5
+
+
+def test_refusals_name_why_no_candidate_holds(shared_client: TestClient) -> None:
+    at_origin = {"position": [0, 0, 0], "orientation": [0, 0, 0, 1]}
+    above = {"normal": [0, 0, 1], "offset": 0.5}  # every hand is below this "table"
+    r = shared_client.post(
+        "/grasp/box", json={"box": {"size": [0.05, 0.1, 0.06], "pose": at_origin}, "support": above}
+    )
+    assert r.status_code == 422 and r.json()["error"] == "ungraspable"
+    message = r.json()["message"]
+    assert "takes the hand through the support plane" in message, message
+    best = float(message.split("the best clearance is ")[1].split(" m")[0])
+    assert -0.5 - 0.3 < best < 0.0  # the hand's highest placement, still below the plane
+    plate = {"size": [0.05, 0.012, 0.05], "pose": at_origin}  # too short for the fingers' spread
+    r = shared_client.post("/grasp/box", json={"box": plate})
+    assert r.status_code == 422, r.json()
+    assert "puts a fingertip beyond the box's edge" in r.json()["message"], r.json()
+
+
 def test_a_box_on_a_table_is_never_taken_through_the_table(shared_client: TestClient) -> None:
     box = {"size": [0.05, 0.1, 0.06], "pose": {"position": [0.3, 0.0, 0.03],
                                                "orientation": [0, 0, 0, 1]}}  # fmt: skip
