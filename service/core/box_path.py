@@ -2,9 +2,10 @@
 rows, the fingertips-on-faces test, the ranking, the support-plane check and the postures of
 the chosen candidates. :mod:`service.core.boxgrasp` states the method; this is its arithmetic.
 
-Why one call: the same search as six compiled calls and their NumPy glue cost about four
-table answers of Python and array hand-overs per box (``bench/bench_box.py``); the table's
-arrays come packed as for one table answer (:mod:`service.core.table_path`).
+Why one call: the same search as six compiled calls with NumPy glue between them took 7.2-7.8
+times one table answer (11.3-12.2 with a support plane), mostly Python and array hand-overs;
+in one call it takes 4.0-4.7 times (``bench/bench_box.py``). The table's arrays come packed as
+for one table answer (:mod:`service.core.table_path`).
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from service.core.structure import FloatArray
 AXES = "xyz"
 DEPTHS = 8  # depths tried per (width axis, approach axis)
 Q_TIE = 1e-3  # Q values closer than this rank by the tie-breaks
-CLEARANCE_TIE = 1e-9  # m: support clearances closer than this tie (and rank by enumeration)
+CLEARANCE_TIE = 1e-9  # m: support clearances are compared rounded to this (then enumeration)
 
 # What box_search found.
 FOUND = 0
