@@ -6,6 +6,7 @@ the pre-grasp posture at both ends of the approach."""
 from __future__ import annotations
 
 import itertools
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -104,18 +105,35 @@ def _resting_support(box: dict[str, Any]) -> dict[str, Any]:
     return {"normal": [0.0, 0.0, 1.0], "offset": float(pose[2, 3] - half[2])}
 
 
+def _random_body(rng: np.random.Generator, on_a_table: bool) -> dict[str, Any]:
+    """A random box, resting on a support plane or in free space."""
+    box = _random_box(rng)
+    return {"box": box, "support": _resting_support(box)} if on_a_table else {"box": box}
+
+
+def _every_variant(
+    client: TestClient, seed: int, count: int
+) -> Iterator[tuple[dict[str, Any], list[dict[str, Any]]]]:
+    """(body, all 24 variants' candidates) of the graspable ones among ``count`` random boxes,
+    every other one on a table."""
+    rng = np.random.default_rng(seed)
+    for n in range(count):
+        body = _random_body(rng, on_a_table=n % 2 == 1)
+        r = client.post("/grasp/box", json={**body, "max_candidates": 24, "symmetric": "all"})
+        if r.status_code != 422:
+            assert r.status_code == 200, r.json()
+            yield body, r.json()["candidates"]
+
+
 def test_random_boxes_give_grasps_on_their_faces_above_the_support(
     shared_client: TestClient,
 ) -> None:
     rng = np.random.default_rng(12)
     answered = 0
     for n in range(40):
-        box = _random_box(rng)
-        support = _resting_support(box) if n % 2 else None
-        body: dict[str, Any] = {"box": box, "max_candidates": 6}
-        if support is not None:
-            body["support"] = support
-        r = shared_client.post("/grasp/box", json=body)
+        body = _random_body(rng, on_a_table=n % 2 == 1)
+        box, support = body["box"], body.get("support")
+        r = shared_client.post("/grasp/box", json={**body, "max_candidates": 6})
         if r.status_code == 422:
             assert r.json()["error"] == "ungraspable" and "cannot be grasped" in r.json()["message"]
             continue
@@ -137,23 +155,14 @@ def test_random_boxes_give_grasps_on_their_faces_above_the_support(
 def test_candidates_are_ranked_and_are_the_tables_own_answers(shared_client: TestClient) -> None:
     """Every candidate is the table's answer for its (depth, width), as ``POST /grasp`` gives
     it, and the candidates come by Q (to 1e-3), then depth, then support clearance."""
-    rng = np.random.default_rng(3)
     seen = 0
-    for n in range(24):
-        box = _random_box(rng)
-        body: dict[str, Any] = {"box": box, "max_candidates": 24, "symmetric": "all"}
-        if n % 2:
-            body["support"] = _resting_support(box)
-        r = shared_client.post("/grasp/box", json=body)
-        if r.status_code == 422:
-            continue
-        candidates = r.json()["candidates"]
+    for body, candidates in _every_variant(shared_client, seed=3, count=24):
         for a, b in itertools.pairwise(candidates):
             qa, qb = round(a["q"] / 1e-3), round(b["q"] / 1e-3)
             assert qa >= qb
             if qa == qb:
                 assert a["depth"] >= b["depth"]
-                if a["depth"] == b["depth"] and n % 2:
+                if a["depth"] == b["depth"] and "support" in body:
                     assert a["support_clearance"] >= b["support_clearance"] - 1e-9
         frames = [tuple(c["box_axes"].values()) for c in candidates]
         assert len(set(frames)) == len(frames)  # one depth per frame
@@ -179,16 +188,8 @@ def test_a_box_too_thin_for_any_grasp_plane_is_refused(shared_client: TestClient
 def test_fewer_candidates_are_the_first_ones_and_dedupe_keeps_each_ways_best(
     shared_client: TestClient,
 ) -> None:
-    rng = np.random.default_rng(8)
     checked = 0
-    for n in range(16):
-        box = _random_box(rng)
-        body = {"box": box, "support": _resting_support(box)} if n % 2 else {"box": box}
-        asked = shared_client.post("/grasp/box", json={**body, "max_candidates": 24,
-                                                       "symmetric": "all"})  # fmt: skip
-        if asked.status_code == 422:
-            continue
-        every = asked.json()["candidates"]
+    for body, every in _every_variant(shared_client, seed=8, count=16):
         few = shared_client.post("/grasp/box", json={**body, "max_candidates": 2,
                                                      "symmetric": "all"})  # fmt: skip
         assert few.json()["candidates"] == every[:2]
