@@ -1,4 +1,4 @@
-"""Ranked grasps of a box (``service.core.boxgrasp``) against one table answer, on the default
+"""Ranked grasps of a box (``service.core.box.grasps``) against one table answer, on the default
 build, and optionally a figure of one box's ranked candidates. Run from the repository root::
 
     .venv/bin/python bench/bench_box.py [--boxes 200] [--plot docs/figures/box_candidates.png]
@@ -20,10 +20,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_http import build_table
 
 from service.core.answer import answer_json
-from service.core.boxgrasp import Box, BoxRefusal, Support, box_grasps
+from service.core.box.grasps import Box, BoxRefusal, Support, box_grasps
 from service.core.grasp import table_grasp
-from service.core.kinematics import collision_geometry
-from service.core.tables import GraspTable
+from service.core.kinematics.tree import collision_geometry
+from service.core.table.grasp_table import GraspTable
 from service.store import db, repository
 
 EXAMPLE = Box(np.array([0.03, 0.1, 0.16]), np.eye(3), np.array([0.0, 0.0, 0.08]))

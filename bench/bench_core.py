@@ -9,10 +9,10 @@ import time
 
 import numpy as np
 
-from service.core.search import optimal_configurations
-from service.core.solver import solve_configurations
-from service.core.structure import arrays_for
-from service.core.tables import GraspTable, table_configuration, table_configurations
+from service.core.hand.canonical import arrays_for
+from service.core.search.optimal import optimal_configurations
+from service.core.solve.configurations import solve_configurations
+from service.core.table.grasp_table import GraspTable, table_configuration, table_configurations
 
 
 def main() -> None:

@@ -3,7 +3,8 @@
 For random feasible sizes: the service's configuration (``--source optimal``: the full search,
 as ``method="optimal"`` answers; ``--source table``: a table set built here at
 ``--resolution``, as ``method="table"`` answers, with their regions) and its own postures
-(``service.core.postures``, the hand's execution defaults unless ``--force``/``--stiffness``),
+(``service.core.postures.compute``, the hand's execution defaults unless ``--force`` or
+``--stiffness``),
 checked by ``offline.physics`` in all six gravity directions. Prints the held fraction per
 direction and overall (per region for a table), every failure with its reason, and the cost
 per grasp. Run from the repository root::
@@ -28,9 +29,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from offline.physics import DIRECTIONS, GraspInputs, GraspPhysics, PhysicsParams, check_grasps
 from service.core.grasp import Refusal, optimal_grasp, table_grasps
-from service.core.hand_model import Execution, HandModel, load_hand
-from service.core.quality import QualityParams
-from service.core.tables import GraspTable
+from service.core.hand.model import Execution, HandModel, load_hand
+from service.core.solve.quality import QualityParams
+from service.core.table.grasp_table import GraspTable
 
 SIZE_BOX = ((0.002, 0.1), (0.002, 0.16))  # m: heights, widths sampled (every hand's reach)
 

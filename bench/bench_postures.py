@@ -13,10 +13,10 @@ import time
 
 import numpy as np
 
-from service.core.hand_model import load_hand
-from service.core.postures import grasp_postures, many_postures
-from service.core.search import optimal_configurations
-from service.core.solver import solve_configurations
+from service.core.hand.model import load_hand
+from service.core.postures.compute import grasp_postures, many_postures
+from service.core.search.optimal import optimal_configurations
+from service.core.solve.configurations import solve_configurations
 
 SIZES = [(0.03, 0.05), (0.01, 0.04), (0.04, 0.06), (0.02, 0.07), (0.05, 0.035), (0.01, 0.08)]
 

@@ -24,15 +24,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_http import build_table
 
 from service.core.answer import row_valid
-from service.core.lookup import NO_FITTED_REGION
-from service.core.tables import climb_configuration, search_configuration
+from service.core.table.grasp_table import climb_configuration, search_configuration
+from service.core.table.lookup import NO_FITTED_REGION
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, default=2000, help="in-region sizes to try")
     args = parser.parse_args()
-    from service.core.tables import GraspTable
+    from service.core.table.grasp_table import GraspTable
     from service.store import db, repository
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -26,11 +26,11 @@ from offline.physics_build import check_table_physics
 from offline.progress import ProgressLog
 from offline.sweep import SweepResult, sweep
 from offline.validate import grid_stats, off_grid_stats
-from service.core import ik
-from service.core.hand_model import HandModel
-from service.core.quality import QualityParams
-from service.core.search import SearchParams
-from service.core.tables import GraspTable, RegionFit
+from service.core.hand.model import HandModel
+from service.core.search.optimal import SearchParams
+from service.core.solve import ik
+from service.core.solve.quality import QualityParams
+from service.core.table.grasp_table import GraspTable, RegionFit
 from service.core.warmup import warm_kernels
 from service.store import db, repository
 from service.store.models import JobState, TableSetStatus

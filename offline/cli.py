@@ -13,9 +13,9 @@ from pydantic import ValidationError
 
 from offline.extras import MissingExtra, require_figures
 from service.core.answer import grasp_answers
-from service.core.hand_model import HandModel, available_hands, load_hand
-from service.core.quality import QualityParams
-from service.core.search import optimal_configurations
+from service.core.hand.model import HandModel, available_hands, load_hand
+from service.core.search.optimal import optimal_configurations
+from service.core.solve.quality import QualityParams
 from service.settings import Settings, get_settings
 from service.store import db
 from service.store.errors import StoreError

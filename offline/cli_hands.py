@@ -1,8 +1,8 @@
 """Hand commands of ``python -m offline``: import a URDF with its mapping file, export, list.
 
 ``hand import URDF --mapping FILE [--name NAME]`` reads the pair as the solver will
-(``service.core.mapping.hand_from_files``), derives the solver's canonical frames from it
-and checks it with ``service.core.graspable.check_graspable`` (the kinematics must fit the
+(``service.core.hand.mapping.hand_from_files``), derives the solver's canonical frames from it
+and checks it with ``service.core.hand.graspable.check_graspable`` (the kinematics must fit the
 paper's grasp and the thumb must oppose the middle finger at some width), and only then
 stores the hand with both texts, in one transaction. Any error is one line on stderr naming
 the file and the element at fault, exit code 2, and nothing is stored. ``hand export NAME`` writes
@@ -21,7 +21,7 @@ from pathlib import Path
 
 from sqlalchemy.orm import Session, sessionmaker
 
-from service.core.hand_model import HandModel
+from service.core.hand.model import HandModel
 from service.store import db, repository
 from service.store.errors import HandNameTaken, StoreError
 from service.store.hands import check_hand_name
@@ -76,8 +76,8 @@ def checked_hand(
 ) -> tuple[HandModel, str, str]:
     """The model of a URDF and mapping pair (named ``name`` if given) and the two texts to
     store; ``CommandError`` naming the file and element of the first problem."""
-    from service.core.graspable import check_graspable
-    from service.core.mapping import HandImportError, hand_from_files
+    from service.core.hand.graspable import check_graspable
+    from service.core.hand.mapping import HandImportError, hand_from_files
 
     urdf, mapping = _read(urdf_path), _read(mapping_path)
     try:

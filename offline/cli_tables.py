@@ -11,7 +11,7 @@ from collections.abc import Callable
 
 from offline.extras import MissingExtra, require_figures
 from offline.grid import GridSpec
-from service.core.quality import QualityParams
+from service.core.solve.quality import QualityParams
 from service.logs import configure_logging
 from service.store import db, repository
 from service.store.errors import StoreError

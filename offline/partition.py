@@ -20,12 +20,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from offline.sweep import SweepResult
-from service.core import ik
-from service.core.hand_model import HandModel
-from service.core.quality import QualityParams
-from service.core.solver import solve_configurations
-from service.core.structure import HandArrays
-from service.core.surfaces import QuadraticSurface
+from service.core.hand.canonical import HandArrays
+from service.core.hand.model import HandModel
+from service.core.solve import ik
+from service.core.solve.configurations import solve_configurations
+from service.core.solve.quality import QualityParams
+from service.core.table.surfaces import QuadraticSurface
 
 MIN_CELLS = 2  # a rectangle narrower than this along an axis is not cut along it
 SLACK = 1e-4  # m: free height beyond the asked one that marks an optimum of part 3

@@ -41,8 +41,8 @@ from offline.mjcf import (
     hand_spec,
 )
 from offline.workers import build_pool, stop
-from service.core.hand_model import FINGER_ROLES, HandModel
-from service.core.structure import joint_order
+from service.core.hand.canonical import joint_order
+from service.core.hand.model import FINGER_ROLES, HandModel
 
 Vec3 = tuple[float, float, float]
 GRAVITY = 9.81  # m/s²

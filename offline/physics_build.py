@@ -21,7 +21,7 @@ import numpy as np
 from offline.grid import GridSpec
 from offline.physics import GraspInputs, PhysicsParams, check_grasps
 from service.core.grasp import Refusal, table_grasps
-from service.core.tables import GraspTable
+from service.core.table.grasp_table import GraspTable
 
 DIRECTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")  # gravity along these axes of O
 MAX_FAILURES_LISTED = 20

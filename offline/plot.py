@@ -10,10 +10,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from service.core.hand_model import HandModel
-from service.core.kernels import link_poses_batch
-from service.core.solver import Configurations
-from service.core.structure import arrays_for_model
+from service.core.hand.canonical import arrays_for_model
+from service.core.hand.model import HandModel
+from service.core.kinematics.kernels import link_poses_batch
+from service.core.solve.configurations import Configurations
 
 _EDGES = [(a, b) for a, b in itertools.combinations(range(8), 2) if bin(a ^ b).count("1") == 1]
 

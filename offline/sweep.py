@@ -26,12 +26,12 @@ import numpy as np
 
 from offline.grid import GridSpec
 from offline.workers import build_pool, stop
-from service.core import ik
-from service.core.hand_model import HandModel
-from service.core.quality import QualityParams
-from service.core.search import SearchParams, optimal_configurations
-from service.core.solver import solve_configurations
-from service.core.structure import arrays_for_model, with_limit_margin
+from service.core.hand.canonical import arrays_for_model, with_limit_margin
+from service.core.hand.model import HandModel
+from service.core.search.optimal import SearchParams, optimal_configurations
+from service.core.solve import ik
+from service.core.solve.configurations import solve_configurations
+from service.core.solve.quality import QualityParams
 
 WARM_FIRST_STEP = 0.001  # m: a warm start is within ~1 mm of the next optimum
 GAP_FILL_AT = 0.95  # share of the sweep's progress reached when the column tasks are done

@@ -8,10 +8,10 @@ import numpy as np
 
 from offline.partition import PartitionResult
 from offline.sweep import SweepResult
-from service.core import ik
-from service.core.quality import QualityParams
-from service.core.solver import solve_configurations
-from service.core.tables import GraspTable, optimal_with_table, table_configurations
+from service.core.solve import ik
+from service.core.solve.configurations import solve_configurations
+from service.core.solve.quality import QualityParams
+from service.core.table.grasp_table import GraspTable, optimal_with_table, table_configurations
 
 
 def ratio_stats(q_table: np.ndarray, q_opt: np.ndarray) -> dict[str, Any]:

@@ -1,5 +1,5 @@
 """A hand placed for a joint vector and a wrist pose: every link's pose, the collision boxes and
-the fingertip spheres, by the service's forward kinematics (:mod:`service.core.kinematics`),
+the fingertip spheres, by the service's forward kinematics (:mod:`service.core.kinematics.tree`),
 so that a viewer draws an answer without doing kinematics of its own."""
 
 from __future__ import annotations
@@ -12,8 +12,13 @@ from scipy.spatial.transform import Rotation
 
 from service.api.errors import ApiError
 from service.api.view_schemas import ForwardKinematicsRequest
-from service.core.hand_model import HandModel
-from service.core.kinematics import collision_geometry, forward_kinematics, in_frame, kinematics_for
+from service.core.hand.model import HandModel
+from service.core.kinematics.tree import (
+    collision_geometry,
+    forward_kinematics,
+    in_frame,
+    kinematics_for,
+)
 
 
 def joint_vector(model: HandModel, names: list[str], positions: list[float]) -> np.ndarray:

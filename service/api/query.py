@@ -24,8 +24,8 @@ from service.core.grasp import (
     optimal_grasp,
     table_grasp,
 )
-from service.core.hand_model import Execution, HandModel
-from service.core.quality import QualityParams
+from service.core.hand.model import Execution, HandModel
+from service.core.solve.quality import QualityParams
 
 
 def resolve_hand(name: str | None, default: str) -> str:
@@ -79,7 +79,7 @@ def served_table(state: Any, name: str | None) -> ServedTable:
 def table_query(state: Any, request: GraspRequest) -> GraspAnswer | Deferred:
     """One object by the table, on the event loop: one compiled call (the row, where it is
     not valid, 4% of sizes, the short climb from it, and the postures;
-    :mod:`service.core.table_path`, ``bench/bench_table_query.py``): in
+    :mod:`service.core.table.path`, ``bench/bench_table_query.py``): in
     ``bench/bench_http.py`` a hop to a worker thread for the climb cost more server time than
     the climb. Where the climb misses too, the :class:`Deferred` query for
     :func:`finish_search`, off the loop.

@@ -22,10 +22,10 @@ from functools import lru_cache
 
 from sqlalchemy.orm import Session
 
-from service.core.hand_model import HandModel, available_hands, load_hand
-from service.core.quality import QualityParams
-from service.core.structure import HandArrays, arrays_for_model
-from service.core.tables import GraspTable, Location
+from service.core.hand.canonical import HandArrays, arrays_for_model
+from service.core.hand.model import HandModel, available_hands, load_hand
+from service.core.solve.quality import QualityParams
+from service.core.table.grasp_table import GraspTable, Location
 from service.store import repository
 
 log = logging.getLogger("service.tables")

@@ -34,7 +34,7 @@ from service.api.jobs import BuildRunner
 from service.api.metrics import Metrics
 from service.api.served import HandContext, HandRegistry, KnownHand, ServedTable
 from service.api.table_cache import TableCache
-from service.core.hand_model import HandModel
+from service.core.hand.model import HandModel
 from service.core.warmup import KernelLoadWatch, is_warm, warm_kernels
 from service.settings import Settings
 from service.store import db, repository

@@ -19,8 +19,8 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from service.api.metrics import Metrics
 from service.api.served import HandRegistry, KnownHand, ServedTable
-from service.core.hand_model import HandModel
-from service.core.tables import GraspTable
+from service.core.hand.model import HandModel
+from service.core.table.grasp_table import GraspTable
 from service.store import repository
 from service.store.errors import HandModelMismatch
 

@@ -19,10 +19,10 @@ import orjson
 from pydantic import ConfigDict, Field, TypeAdapter, with_config
 from typing_extensions import TypedDict
 
-from service.core import ik
-from service.core.hand_model import Execution, HandModel
-from service.core.postures import Postures, many_postures
-from service.core.solver import STATUS_TEXT, Configurations
+from service.core.hand.model import Execution, HandModel
+from service.core.postures.compute import Postures, many_postures
+from service.core.solve import ik
+from service.core.solve.configurations import STATUS_TEXT, Configurations
 
 Matrix3 = tuple[float, float, float, float, float, float, float, float, float]  # row-major
 HEIGHT_TOL = ik.HEIGHT_TOL  # as in Configurations.valid and the compiled table path

@@ -16,7 +16,6 @@ from typing import Literal
 
 import numpy as np
 
-from service.core import ik
 from service.core.answer import (
     HEIGHT_TOL,
     GraspAnswer,
@@ -25,17 +24,18 @@ from service.core.answer import (
     answer_from_row,
     row_valid,
 )
-from service.core.hand_model import FINGER_ROLES, Execution, HandModel
-from service.core.lookup import OUTSIDE_DOMAIN, OUTSIDE_GRID
-from service.core.postures import Postures, grasp_postures, many_postures
-from service.core.quality import QualityParams
-from service.core.solver import STATUS_TEXT
-from service.core.tables import (
+from service.core.hand.model import FINGER_ROLES, Execution, HandModel
+from service.core.postures.compute import Postures, grasp_postures, many_postures
+from service.core.solve import ik
+from service.core.solve.configurations import STATUS_TEXT
+from service.core.solve.quality import QualityParams
+from service.core.table.grasp_table import (
     GraspTable,
     optimal_with_table,
     search_configuration,
     table_configurations,
 )
+from service.core.table.lookup import OUTSIDE_DOMAIN, OUTSIDE_GRID
 
 RefusalReason = Literal["outside_grid", "outside_domain", "no_region", "no_valid_configuration"]
 # The optimal search has no table grid to bound sizes; beyond 1 m no hand this service

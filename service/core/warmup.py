@@ -16,13 +16,13 @@ from collections.abc import Callable
 import numpy as np
 from numba.core import event
 
-from service.core.boxgrasp import Box, Support, box_grasps
+from service.core.box.grasps import Box, Support, box_grasps
 from service.core.grasp import Deferred, finish_search, optimal_grasp, table_grasp, table_grasps
-from service.core.hand_model import HandModel, load_hand
-from service.core.quality import QualityParams
-from service.core.search import initial_references, optimal_configurations
-from service.core.structure import arrays_for_model
-from service.core.tables import (
+from service.core.hand.canonical import arrays_for_model
+from service.core.hand.model import HandModel, load_hand
+from service.core.search.optimal import initial_references, optimal_configurations
+from service.core.solve.quality import QualityParams
+from service.core.table.grasp_table import (
     GraspTable,
     RegionFit,
     optimal_with_table,

@@ -22,7 +22,7 @@ from pathlib import PurePath
 from sqlalchemy import Engine, select, update
 from sqlalchemy.orm import Session
 
-from service.core.hand_model import HandModel, available_hands, shipped_file
+from service.core.hand.model import HandModel, available_hands, shipped_file
 from service.store.errors import HandNameTaken, HandNotFound
 from service.store.models import HAND_NAME_LENGTH, Hand, utcnow
 from service.store.upsert import upsert

@@ -21,7 +21,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from service.api.app import create_app
-from service.core.tables import GraspTable
+from service.core.table.grasp_table import GraspTable
 from service.settings import Settings
 from service.store import db, repository
 from tests.api.minibuild import HAND, build_mini

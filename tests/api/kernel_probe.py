@@ -15,7 +15,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from service.core.tables import table_configurations
+from service.core.table.grasp_table import table_configurations
 from service.core.warmup import KernelLoadWatch
 from tests.api.conftest import make_settings, serve, wait_for
 

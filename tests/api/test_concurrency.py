@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
-from service.core.tables import GraspTable
+from service.core.table.grasp_table import GraspTable
 from tests.api.conftest import make_settings, serve
 
 

@@ -16,10 +16,10 @@ from scipy.spatial.transform import Rotation
 
 from service.api.served import Lookup, ServedTable
 from service.core.answer import Pose, grasp_answers, row_valid
-from service.core.hand_model import FINGER_ROLES, load_hand
-from service.core.solver import solve_configurations
-from service.core.structure import arrays_for
-from service.core.tables import GraspTable
+from service.core.hand.canonical import arrays_for
+from service.core.hand.model import FINGER_ROLES, load_hand
+from service.core.solve.configurations import solve_configurations
+from service.core.table.grasp_table import GraspTable
 from tests.api import minibuild
 from tests.api.conftest import make_settings, serve
 from tests.core import reference
@@ -384,15 +384,17 @@ def test_one_call_table_path_equals_its_steps(
     ``climb_configuration`` where its row is not valid, then ``grasp_postures`` under the
     request's execution, posed in the world. Where the climb misses too (every time, with a
     one-evaluation climb), the deferred query starts from the table's own row."""
-    from service.core import tables
     from service.core.grasp import Deferred, row_answer, table_grasp
-    from service.core.hand_model import Execution
-    from service.core.postures import grasp_postures
-    from service.core.search import SearchParams
+    from service.core.hand.model import Execution
+    from service.core.postures.compute import grasp_postures
+    from service.core.search.optimal import SearchParams
+    from service.core.table import grasp_table
 
     if climb_evaluations is not None:
-        short = SearchParams(tables.REFINE_SEARCH.first_step, tables.REFINE_SEARCH.last_step, 1)
-        monkeypatch.setattr(tables, "REFINE_SEARCH", short)
+        short = SearchParams(
+            grasp_table.REFINE_SEARCH.first_step, grasp_table.REFINE_SEARCH.last_step, 1
+        )
+        monkeypatch.setattr(grasp_table, "REFINE_SEARCH", short)
     model = mini_table.model
     asked = Execution(clearance=0.015, force=2.5, stiffness=3.0)
     rng = np.random.default_rng(7)
@@ -409,7 +411,7 @@ def test_one_call_table_path_equals_its_steps(
         got = table_grasp(mini_table, h, w, pose=pose, full_search=False, execution=execution)
         kind = "table"
         if not row_valid(row, h):
-            row = tables.climb_configuration(mini_table, h, w, solved).tolist()
+            row = grasp_table.climb_configuration(mini_table, h, w, solved).tolist()
             kind = "climbed"
             if not row_valid(row, h):
                 assert isinstance(got, Deferred) and got.start == solved.tolist()

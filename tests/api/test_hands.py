@@ -12,8 +12,8 @@ import pytest
 from fastapi.testclient import TestClient
 
 from offline.build import run_build
-from service.core.hand_model import HandModel, available_hands
-from service.core.mapping import hand_from_files
+from service.core.hand.mapping import hand_from_files
+from service.core.hand.model import HandModel, available_hands
 from service.store import db, repository
 from service.store.hands import shipped_hand_files
 from tests.api import minibuild

@@ -10,8 +10,8 @@ import pytest
 from numba.core.registry import CPUDispatcher
 
 import service.core
-from service.core import tables
-from service.core.tables import GraspTable, table_configurations
+from service.core.table import grasp_table
+from service.core.table.grasp_table import GraspTable, table_configurations
 
 
 def _kernels() -> dict[str, CPUDispatcher]:
@@ -26,7 +26,7 @@ def _kernels() -> dict[str, CPUDispatcher]:
 
 def test_every_kernel_releases_the_gil() -> None:
     kernels = _kernels()
-    assert "service.core.lookup.table_solve_one" in kernels and len(kernels) > 20
+    assert "service.core.table.lookup.table_solve_one" in kernels and len(kernels) > 20
     holding = [name for name, k in kernels.items() if not k.targetoptions.get("nogil")]
     assert holding == []  # one of them would hold the event loop for its whole run
 
@@ -35,8 +35,8 @@ def test_a_batch_split_across_threads_answers_as_one_thread(
     mini_table: GraspTable, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     # Thresholds lowered so the mini table's batch is split, refinements included.
-    monkeypatch.setattr(tables, "MIN_SIZES_PER_THREAD", 50)
-    monkeypatch.setattr(tables, "MIN_REFINES_PER_THREAD", 2)
+    monkeypatch.setattr(grasp_table, "MIN_SIZES_PER_THREAD", 50)
+    monkeypatch.setattr(grasp_table, "MIN_REFINES_PER_THREAD", 2)
     (h0, h1, _), (w0, w1, _) = mini_table.grid["height"], mini_table.grid["width"]
     rng = np.random.default_rng(9)
     h, w = rng.uniform(h0, h1, 400), rng.uniform(w0, w1, 400)

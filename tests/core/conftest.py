@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import pytest
 
-from service.core.hand_model import HandModel, load_hand
+from service.core.hand.model import HandModel, load_hand
 from tests.core.hands import ALL_HANDS, SHIPPED, Hand, hand_under_test
 
 

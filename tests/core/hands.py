@@ -6,9 +6,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cache
 
-from service.core.hand_model import HandModel, available_hands, load_hand
-from service.core.structure import HandArrays, hand_arrays
-from service.core.urdf import urdf_from_hand
+from service.core.hand.canonical import HandArrays, hand_arrays
+from service.core.hand.model import HandModel, available_hands, load_hand
+from service.core.hand.urdf import urdf_from_hand
 from tests.core.made_hands import made_hands
 from tests.core.urdf_fk import UrdfKinematics, load_urdf_text, shipped_kinematics
 

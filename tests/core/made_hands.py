@@ -2,7 +2,7 @@
 
 Each is a :class:`HandModel` built with ``dataclasses.replace`` (not through the importer) and
 checked by the model's own consistency check; its URDF for the independent kinematics is
-written by :func:`service.core.urdf.urdf_from_hand`.
+written by :func:`service.core.hand.urdf.urdf_from_hand`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from service.core.hand_model import (
+from service.core.hand.model import (
     REST_ROLE,
     FingerSpec,
     HandModel,

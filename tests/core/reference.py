@@ -15,7 +15,7 @@ import numpy as np
 from scipy.optimize import linprog
 from scipy.spatial.transform import Rotation
 
-from service.core.hand_model import FINGER_ROLES, HandModel
+from service.core.hand.model import FINGER_ROLES, HandModel
 from tests.core.urdf_fk import UrdfBox, UrdfKinematics
 
 

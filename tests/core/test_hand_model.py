@@ -9,16 +9,16 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from service.core.hand_model import (
+from service.core.hand.canonical import arrays_for, hand_arrays, link_names
+from service.core.hand.model import (
     FINGER_ROLES,
     HandModel,
     available_hands,
     load_hand,
     shipped_file,
 )
-from service.core.kernels import link_poses_batch
-from service.core.structure import arrays_for, hand_arrays, link_names
-from service.core.urdf import urdf_from_hand
+from service.core.hand.urdf import urdf_from_hand
+from service.core.kinematics.kernels import link_poses_batch
 from tests.core import reference
 from tests.core.hands import Hand, hand_under_test
 from tests.core.urdf_fk import load_urdf_text, shipped_urdf_name
@@ -246,7 +246,7 @@ def test_an_explicit_pad_normal_gives_the_derived_frame(shipped: Hand) -> None:
 def test_a_model_with_non_positive_execution_defaults_is_refused() -> None:
     import json
 
-    from service.core.hand_model import HandModel, load_hand
+    from service.core.hand.model import HandModel, load_hand
 
     data = json.loads(load_hand("allegro_right").to_json())
     data["execution"]["stiffness"] = 0.0

@@ -1,4 +1,4 @@
-"""The compiled forward kinematics of the whole joint tree (service/core/kinematics.py), over
+"""The compiled forward kinematics of the whole joint tree (service/core/kinematics/tree.py), over
 every shipped and test-made hand, against yourdfpy's reading of the hand's URDF
 (tests/core/urdf_fk.py)."""
 
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from service.core.hand_model import FINGER_ROLES, HandModel
-from service.core.kinematics import (
+from service.core.hand.model import FINGER_ROLES, HandModel
+from service.core.kinematics.tree import (
     HandKinematics,
     collision_geometry,
     forward_kinematics,

@@ -12,8 +12,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from service.core.hand_model import HandModel, available_hands, load_hand, shipped_file
-from service.core.mapping import (
+from service.core.hand.mapping import (
     HandImportError,
     hand_from_files,
     import_shipped,
@@ -23,7 +22,8 @@ from service.core.mapping import (
     mapping_schema_text,
     parse_mapping,
 )
-from service.core.urdf import urdf_from_hand
+from service.core.hand.model import HandModel, available_hands, load_hand, shipped_file
+from service.core.hand.urdf import urdf_from_hand
 
 HANDS = ("allegro_left", "allegro_right", "leap_right")
 HANDS_DIR = Path(__file__).resolve().parents[2] / "service" / "hands"

@@ -1,5 +1,5 @@
-"""Pregrasp, squeeze and approach (service/core/postures.py) for every shipped hand at sizes of
-its feasible region, checked through yourdfpy's reading of the URDF (tests/core/urdf_fk.py)
+"""Pregrasp, squeeze and approach (service/core/postures/compute.py) for every shipped hand at
+sizes of its feasible region, checked through yourdfpy's reading of the URDF (tests/core/urdf_fk.py)
 and the model's collision boxes and fingertip spheres, not through the project's kinematics."""
 
 from __future__ import annotations
@@ -10,17 +10,17 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from service.core import ik
-from service.core.hand_model import FINGER_ROLES, Execution, HandModel
-from service.core.postures import (
+from service.core.hand.model import FINGER_ROLES, Execution, HandModel
+from service.core.postures.compute import (
     APPROACH,
     PostureBatch,
     Postures,
     grasp_postures,
     many_postures,
 )
-from service.core.search import optimal_configurations
-from service.core.solver import Configurations
+from service.core.search.optimal import optimal_configurations
+from service.core.solve import ik
+from service.core.solve.configurations import Configurations
 from tests.core import reference
 from tests.core.hands import Hand
 from tests.core.urdf_fk import UrdfBox

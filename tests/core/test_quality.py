@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from service.core.quality import QualityParams, height_quality, joint_quality, tip_quality
+from service.core.solve.quality import QualityParams, height_quality, joint_quality, tip_quality
 
 
 @pytest.mark.parametrize("fn", [joint_quality, tip_quality])

@@ -9,10 +9,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from service.core.hand_model import HandModel, available_hands, load_hand
-from service.core.search import optimal_configurations
-from service.core.solver import solve_configurations
-from service.core.structure import hand_arrays
+from service.core.hand.canonical import hand_arrays
+from service.core.hand.model import HandModel, available_hands, load_hand
+from service.core.search.optimal import optimal_configurations
+from service.core.solve.configurations import solve_configurations
 
 SIZES = [(0.03, 0.05), (0.02, 0.07), (0.04, 0.04)]
 

@@ -13,20 +13,20 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from service.core import ik
 from service.core.answer import Pose
 from service.core.grasp import Refusal, optimal_grasp
-from service.core.hand_model import FINGER_ROLES, REST_ROLE
-from service.core.quality import QualityParams, height_quality, joint_quality, tip_quality
-from service.core.search import (
+from service.core.hand.canonical import PARALLEL_TOL, hand_arrays
+from service.core.hand.model import FINGER_ROLES, REST_ROLE
+from service.core.hand.urdf import urdf_from_hand
+from service.core.search.optimal import (
     SearchParams,
     SearchResult,
     initial_references,
     optimal_configurations,
 )
-from service.core.solver import Configurations, solve_configurations
-from service.core.structure import PARALLEL_TOL, hand_arrays
-from service.core.urdf import urdf_from_hand
+from service.core.solve import ik
+from service.core.solve.configurations import Configurations, solve_configurations
+from service.core.solve.quality import QualityParams, height_quality, joint_quality, tip_quality
 from tests.core import reference
 from tests.core.hands import SHIPPED, Hand, hand_under_test
 from tests.core.urdf_fk import load_urdf_text

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from service.core.surfaces import QuadraticSurface, design_matrix
+from service.core.table.surfaces import QuadraticSurface, design_matrix
 
 
 @settings(max_examples=30, deadline=None)

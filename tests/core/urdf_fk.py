@@ -120,7 +120,7 @@ def load_urdf_file(path: Path) -> UrdfKinematics:
 
 
 def load_urdf_text(text: str) -> UrdfKinematics:
-    """Load URDF text (e.g. :func:`service.core.urdf.urdf_from_hand`'s, which has no meshes)."""
+    """Load URDF text (e.g. :func:`service.core.hand.urdf.urdf_from_hand`'s: no meshes)."""
     return UrdfKinematics(yourdfpy.URDF.load(io.BytesIO(text.encode()), **LOAD))
 
 

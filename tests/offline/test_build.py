@@ -14,8 +14,8 @@ import pytest
 from offline.build import BuildParams, run_build
 from offline.grid import GridSpec
 from offline.report import write_report
-from service.core.solver import solve_configurations
-from service.core.tables import GraspTable
+from service.core.solve.configurations import solve_configurations
+from service.core.table.grasp_table import GraspTable
 from service.store import db, repository
 
 # 6 mm over the Allegro's graspable corner: a few hundred samples, a few seconds.
@@ -201,7 +201,7 @@ def test_feasible_needs_every_corner_of_its_cell(built) -> None:
 
 
 def test_off_grid_table_answers_are_refined_when_needed(built) -> None:
-    from service.core.tables import table_configurations
+    from service.core.table.grasp_table import table_configurations
 
     url, version, summary = built
     table = _table(url, version)
@@ -219,9 +219,9 @@ def test_off_grid_table_answers_are_refined_when_needed(built) -> None:
 
 
 def test_optimal_with_table_is_never_worse_than_the_cold_search(built) -> None:
-    from service.core.quality import QualityParams
-    from service.core.search import optimal_configurations
-    from service.core.tables import optimal_with_table
+    from service.core.search.optimal import optimal_configurations
+    from service.core.solve.quality import QualityParams
+    from service.core.table.grasp_table import optimal_with_table
 
     url, version, _ = built
     table = _table(url, version)

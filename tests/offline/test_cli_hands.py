@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from offline.cli import main
-from service.core.hand_model import available_hands, shipped_file
+from service.core.hand.model import available_hands, shipped_file
 from service.store import db, repository
 from service.store.hands import shipped_hand_files
 

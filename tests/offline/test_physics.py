@@ -27,10 +27,10 @@ from offline.physics import (
     render_grasp,
 )
 from service.core.grasp import Refusal, optimal_grasp
-from service.core.hand_model import FINGER_ROLES, HandModel, load_hand
-from service.core.kernels import link_poses_batch
-from service.core.quality import QualityParams
-from service.core.structure import arrays_for_model, link_names
+from service.core.hand.canonical import arrays_for_model, link_names
+from service.core.hand.model import FINGER_ROLES, HandModel, load_hand
+from service.core.kinematics.kernels import link_poses_batch
+from service.core.solve.quality import QualityParams
 from tests.core.hands import ALL_HANDS, SHIPPED, hand_under_test
 
 PARAMS = PhysicsParams()

@@ -11,7 +11,7 @@ import pytest
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
 
-from service.core.hand_model import HandModel, available_hands, load_hand, shipped_file
+from service.core.hand.model import HandModel, available_hands, load_hand, shipped_file
 from service.store import db, repository
 from service.store.errors import HandModelMismatch, HandNameTaken, HandNotFound
 from service.store.hands import shipped_hand_files
@@ -174,7 +174,7 @@ def test_a_set_built_before_execution_defaults_existed_is_still_served() -> None
     import json
     from types import SimpleNamespace
 
-    from service.core.hand_model import load_hand
+    from service.core.hand.model import load_hand
     from service.store.errors import HandModelMismatch
     from service.store.repository import check_hand_model
 

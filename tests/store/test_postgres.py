@@ -15,7 +15,7 @@ from sqlalchemy import text
 
 from offline.build import BuildParams, run_build
 from offline.grid import GridSpec
-from service.core.tables import GraspTable
+from service.core.table.grasp_table import GraspTable
 from service.store import db, repository
 from service.store.models import Base
 

@@ -1,5 +1,5 @@
 """``POST /grasp/box``: a perceived box and its pose in, the hand's ranked grasps out, each a
-full answer in the caller's world frame (:mod:`service.core.boxgrasp`)."""
+full answer in the caller's world frame (:mod:`service.core.box.grasps`)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from service.api.query import execution_over, served_table
 from service.api.schemas import BoxGraspRequest, BoxGraspResponse
 from service.api.state import AppState
 from service.core.answer import Pose
-from service.core.boxgrasp import FRAMES, Box, BoxRefusal, Support, box_grasps
+from service.core.box.grasps import FRAMES, Box, BoxRefusal, Support, box_grasps
 
 router = APIRouter(tags=["grasp"])
 

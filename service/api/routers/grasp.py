@@ -36,7 +36,7 @@ from service.api.schemas import GraspAnswer, GraspBatchRequest, GraspBatchRespon
 from service.api.state import AppState
 from service.core.answer import answer_json
 from service.core.grasp import Deferred
-from service.core.quality import QualityParams
+from service.core.solve.quality import QualityParams
 
 router = APIRouter(tags=["grasp"])
 

@@ -13,7 +13,7 @@ from service.api.placement import place_hand
 from service.api.schemas import HandDetail, HandSummary
 from service.api.served import KnownHand
 from service.api.view_schemas import ForwardKinematicsRequest, ForwardKinematicsResponse
-from service.core.hand_model import FINGER_ROLES, HandModel
+from service.core.hand.model import FINGER_ROLES, HandModel
 from service.store import repository
 
 router = APIRouter(prefix="/hands", tags=["hands"])

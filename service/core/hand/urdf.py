@@ -3,7 +3,7 @@
 :func:`read_urdf` reads what a hand model needs from a URDF (the joint tree with origins, axes
 and limits, and each link's collision primitives) and checks it is one connected tree of
 revolute and fixed joints. The finger roles, fingertips and palm come from the mapping file
-(:mod:`service.core.mapping`). :func:`urdf_from_hand` writes a model back as URDF: the
+(:mod:`service.core.hand.mapping`). :func:`urdf_from_hand` writes a model back as URDF: the
 kinematic tree, the collision boxes and the fingertip spheres, no meshes.
 """
 
@@ -13,7 +13,7 @@ import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
-from service.core.hand_model import HandModel, JointSpec, Vec3
+from service.core.hand.model import HandModel, JointSpec, Vec3
 
 SUPPORTED_JOINT_TYPES = ("revolute", "fixed")
 

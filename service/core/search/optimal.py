@@ -7,12 +7,12 @@ from typing import Any
 
 import numpy as np
 
-from service.core import ik
-from service.core.greedy import initial_reference, search_many
-from service.core.hand_model import HandModel
-from service.core.quality import QualityParams
-from service.core.solver import Configurations, as_hand_arrays, check_sizes
-from service.core.structure import FloatArray, HandArrays
+from service.core.hand.canonical import FloatArray, HandArrays
+from service.core.hand.model import HandModel
+from service.core.search.greedy import initial_reference, search_many
+from service.core.solve import ik
+from service.core.solve.configurations import Configurations, as_hand_arrays, check_sizes
+from service.core.solve.quality import QualityParams
 
 # Objects per compiled call: a search takes a few ms, so a chunk returns to Python within
 # ~0.1 s, where a signal (a build's cancel) is handled; one call for thousands held it seconds.

@@ -1,8 +1,9 @@
 """Compiled online path: where a size falls (grid, feasible domain, region), the surfaces
 W_x, W_y, W_z, then steps (ii)–(vii).
 
-This is the one implementation of the table lookup: :class:`service.core.tables.GraspTable`
-calls it for one size or a batch, so the per-object cost is the kernels' and not Python's.
+This is the one implementation of the table lookup:
+:class:`service.core.table.grasp_table.GraspTable` calls it for one size or a batch, so the
+per-object cost is the kernels' and not Python's.
 """
 
 from __future__ import annotations
@@ -13,10 +14,10 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba import njit
 
-from service.core.ik import HALLOW, INLIM, NO_REGION, STATUS, is_valid
-from service.core.kernels import pose_scratch
-from service.core.steps import solve_one
-from service.core.structure import FloatArray, HandArrays
+from service.core.hand.canonical import FloatArray, HandArrays
+from service.core.kinematics.kernels import pose_scratch
+from service.core.solve.ik import HALLOW, INLIM, NO_REGION, STATUS, is_valid
+from service.core.solve.steps import solve_one
 
 EDGE_TOL = 1e-12  # m: grid ends computed from floats count as inside
 POINT_TOL = 1e-9  # m: a query this close to a grid line uses that line alone

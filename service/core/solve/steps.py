@@ -7,7 +7,31 @@ import math
 import numpy as np
 from numba import njit
 
-from service.core.ik import (
+from service.core.hand.canonical import (
+    C_THUMB_POS,
+    C_THUMB_ROT,
+    C_TIP_RANGES,
+    C_WRIST_BASE,
+    F_SIGN,
+    F_TIP_CENTRE,
+    F_TIP_FRAME,
+    F_TIP_RADIUS,
+    I_COUNT,
+    I_Q,
+    I_TIP,
+    MAX_FLEX,
+    FloatArray,
+    HandArrays,
+)
+from service.core.kinematics.kernels import (
+    allowed_height,
+    height_quality,
+    joint_quality,
+    link_poses,
+    pose_scratch,
+    tip_quality,
+)
+from service.core.solve.ik import (
     BAD_INPUT,
     CONT,
     HALLOW,
@@ -35,30 +59,6 @@ from service.core.ik import (
     thumb_ik,
     wrist_angles,
     wrist_rotation,
-)
-from service.core.kernels import (
-    allowed_height,
-    height_quality,
-    joint_quality,
-    link_poses,
-    pose_scratch,
-    tip_quality,
-)
-from service.core.structure import (
-    C_THUMB_POS,
-    C_THUMB_ROT,
-    C_TIP_RANGES,
-    C_WRIST_BASE,
-    F_SIGN,
-    F_TIP_CENTRE,
-    F_TIP_FRAME,
-    F_TIP_RADIUS,
-    I_COUNT,
-    I_Q,
-    I_TIP,
-    MAX_FLEX,
-    FloatArray,
-    HandArrays,
 )
 
 

@@ -1,7 +1,7 @@
 """What a robot needs to execute a grasp answer: three postures and the wrist's approach.
 
-For one solver row (``service.core.ik`` layout, frames in the object frame O) and the hand's
-:class:`~service.core.hand_model.Execution` (clearance m, force N, stiffness N·m/rad):
+For one solver row (``service.core.solve.ik`` layout, frames in the object frame O) and the hand's
+:class:`~service.core.hand.model.Execution` (clearance m, force N, stiffness N·m/rad):
 
 - **grasp**: the row's joint angles, the fingertips on the faces.
 - **pregrasp**: each grasping finger's flexion joints opened together by one angle δ ≥ 0, the
@@ -52,9 +52,9 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba import njit
 
-from service.core import ik
-from service.core.hand_model import FINGER_ROLES, Execution, HandModel, derived
-from service.core.kinematics import (
+from service.core.hand.canonical import arrays_for_model
+from service.core.hand.model import FINGER_ROLES, Execution, HandModel, derived
+from service.core.kinematics.tree import (
     FloatArray,
     IntArray,
     KinematicArrays,
@@ -63,7 +63,7 @@ from service.core.kinematics import (
     lowest_along,
     point_jacobian,
 )
-from service.core.structure import arrays_for_model
+from service.core.solve import ik
 
 NEWTON_STEPS = 8  # on the tip's gap: 2 or 3 reach ROOT_TOL from the grasp
 SCAN_STEP = 0.05  # rad: pregrasp opening scan cell (a 1 cm clearance takes ~0.05-0.1 rad)

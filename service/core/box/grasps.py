@@ -11,7 +11,7 @@ below it. For a box that leaves these choices:
   approach less ``min_below`` (so the contacts are on the faces with box below them).
 
 Every (depth, width) is looked up and solved in one compiled pass over the table
-(:mod:`service.core.box_path`, the whole search in one call; the surfaces' rows: a size
+(:mod:`service.core.box.search`, the whole search in one call; the surfaces' rows: a size
 they miss is skipped rather than climbed, its frame's other depths remain).
 Dropped: frames whose fingertips fall beyond the box's edges along its third axis (O's y), and
 those whose hand crosses the support plane in the grasp posture or in the pre-grasp posture
@@ -35,9 +35,8 @@ from typing import Any
 
 import numpy as np
 
-from service.core import ik
 from service.core.answer import GraspAnswer, Pose
-from service.core.box_path import (
+from service.core.box.search import (
     AXES,
     FOUND,
     FRAMES,
@@ -49,10 +48,11 @@ from service.core.box_path import (
     box_search,
 )
 from service.core.grasp import Refusal, invalid_reason, row_answer
-from service.core.hand_model import Execution
-from service.core.lookup import OUTSIDE_GRID
-from service.core.postures import Postures, execution_values
-from service.core.tables import GraspTable
+from service.core.hand.model import Execution
+from service.core.postures.compute import Postures, execution_values
+from service.core.solve import ik
+from service.core.table.grasp_table import GraspTable
+from service.core.table.lookup import OUTSIDE_GRID
 
 MIN_BELOW = 0.01  # m of box below the grasp plane (docs/physics.md: contacts off the edges)
 

@@ -2,7 +2,7 @@
 
 Scalar code compiled by numba: one configuration costs microseconds, and the batch functions
 are plain loops over the same code, so a single query and a sweep of 100,000 run one
-implementation. The hand enters as a :class:`service.core.structure.HandArrays`.
+implementation. The hand enters as a :class:`service.core.hand.canonical.HandArrays`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
-from service.core.structure import FloatArray, HandArrays
+from service.core.hand.canonical import FloatArray, HandArrays
 
 NO_LIMIT_HEIGHT = 1.0  # m: reported as allowed height when no geometry lies over the object
 

@@ -7,10 +7,10 @@ import math
 import numpy as np
 from numba import njit
 
-from service.core.ik import HALLOW, INLIM, Q0, STATUS, is_valid
-from service.core.kernels import pose_scratch
-from service.core.steps import solve_one
-from service.core.structure import C_STEP_I, F_TIP_RADIUS, FloatArray, HandArrays
+from service.core.hand.canonical import C_STEP_I, F_TIP_RADIUS, FloatArray, HandArrays
+from service.core.kinematics.kernels import pose_scratch
+from service.core.solve.ik import HALLOW, INLIM, Q0, STATUS, is_valid
+from service.core.solve.steps import solve_one
 
 # Probe lattice around step (i)'s point before climbing: offsets of ±2 cells of PROBE_CELL in
 # x, y and z. Q is a product of 25 factors with exponential tails, so greedy ascent from one

@@ -1,6 +1,6 @@
 """Hand models as data: the kinematic tree, collision geometry and the paper's finger roles.
 
-A model is what :func:`service.core.mapping.hand_from_files` makes of a hand's URDF and its
+A model is what :func:`service.core.hand.mapping.hand_from_files` makes of a hand's URDF and its
 mapping file (docs/hands.md). Shipped hands live in ``service/hands/<name>/`` (URDF, mapping,
 licence and the model JSON); imported ones in the table store. The solver never needs the URDF
 at run time: the model JSON is enough.

@@ -6,11 +6,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from service.core import ik
-from service.core.hand_model import HandModel
-from service.core.quality import QualityParams
-from service.core.steps import solve_many
-from service.core.structure import FloatArray, HandArrays, arrays_for, arrays_for_model
+from service.core.hand.canonical import FloatArray, HandArrays, arrays_for, arrays_for_model
+from service.core.hand.model import HandModel
+from service.core.solve import ik
+from service.core.solve.quality import QualityParams
+from service.core.solve.steps import solve_many
 
 STATUS_TEXT = {
     ik.OK: "solved",

@@ -1,11 +1,11 @@
 """A box's whole compiled search in one call (:func:`box_search`): its sizes, their table
 rows, the fingertips-on-faces test, the ranking, the support-plane check and the postures of
-the chosen candidates. :mod:`service.core.boxgrasp` states the method; this is its arithmetic.
+the chosen candidates. :mod:`service.core.box.grasps` states the method; this is its arithmetic.
 
 Why one call: the same search as six compiled calls with NumPy glue between them took 7.2-7.8
 times one table answer (11.3-12.2 with a support plane), mostly Python and array hand-overs;
 in one call it takes 4.0-4.7 times (``bench/bench_box.py``). The table's arrays come packed as
-for one table answer (:mod:`service.core.table_path`).
+for one table answer (:mod:`service.core.table.path`).
 """
 
 from __future__ import annotations
@@ -15,11 +15,11 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from service.core.ik import CONT, HALLOW, INLIM, Q0, QUAL, STATUS, WPOS, WROT, is_valid
-from service.core.kinematics import link_poses, lowest_along
-from service.core.lookup import table_solve_one
-from service.core.postures import P_PREGRASP, P_WRIST, postures_one
-from service.core.structure import FloatArray
+from service.core.hand.canonical import FloatArray
+from service.core.kinematics.tree import link_poses, lowest_along
+from service.core.postures.compute import P_PREGRASP, P_WRIST, postures_one
+from service.core.solve.ik import CONT, HALLOW, INLIM, Q0, QUAL, STATUS, WPOS, WROT, is_valid
+from service.core.table.lookup import table_solve_one
 
 AXES = "xyz"
 DEPTHS = 8  # depths tried per (width axis, approach axis)
@@ -231,7 +231,7 @@ def box_search(
     stiffness: float,
 ) -> tuple[Any, ...]:
     """The ranked grasps of a box (``size`` (3,), world from box ``box_rot``, ``centre``) by
-    the table of ``packed`` (:func:`service.core.table_path.pack`), at most
+    the table of ``packed`` (:func:`service.core.table.path.pack`), at most
     ``max_candidates``: one per frame, or per (width axis, approach axis) with ``dedupe``;
     with ``has_support``, only those above the plane ``normal · p = offset``.
 

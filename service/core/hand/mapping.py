@@ -5,10 +5,10 @@ in docs/hands.md, JSON Schema in ``service/hands/mapping.schema.json``) that say
 cannot: which joints form which finger and what each does, the fingertip spheres, the joint
 whose origin is P_T-C, the palm normal and finger direction, the fingertip virtual-joint ranges
 and collision boxes for links whose URDF collisions are meshes. :func:`hand_from_files` turns
-the pair into a :class:`~service.core.hand_model.HandModel`; any problem is one
+the pair into a :class:`~service.core.hand.model.HandModel`; any problem is one
 :class:`HandImportError` whose message names the file and the element.
 
-``python -m service.core.mapping --schema`` prints the schema; ``--write-shipped`` rewrites the
+``python -m service.core.hand.mapping --schema`` prints the schema; ``--write-shipped`` rewrites the
 shipped schema and every shipped hand's ``model.json``; ``--check`` fails if any is stale.
 """
 
@@ -28,7 +28,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints, ValidationError
 from pydantic import model_validator as _model_validator
 
-from service.core.hand_model import (
+from service.core.hand.model import (
     FINGER_ROLES,
     REST_ROLE,
     BoxSpec,
@@ -40,7 +40,7 @@ from service.core.hand_model import (
     Vec3,
     check_hand_model,
 )
-from service.core.urdf import HandImportError, UrdfHand, read_urdf
+from service.core.hand.urdf import HandImportError, UrdfHand, read_urdf
 
 __all__ = [
     "DEFAULT_TIP_RANGES",
@@ -531,7 +531,7 @@ def hand_from_files(
 
 
 def mapping_from_hand(model: HandModel, urdf_file: str | None = None) -> str:
-    """A mapping for ``model`` and :func:`~service.core.urdf.urdf_from_hand`'s URDF of it.
+    """A mapping for ``model`` and :func:`~service.core.hand.urdf.urdf_from_hand`'s URDF of it.
 
     Tip spheres are declared (they are also in that URDF); the palm vectors are in the root
     link's frame. ``hand_from_files(urdf_from_hand(m), mapping_from_hand(m)) == m``.
@@ -615,7 +615,7 @@ def write_shipped(folder: Path | None = None, *, check: bool = False) -> list[Pa
 
     With ``check``, write nothing and return the files that are stale.
     """
-    folder = folder or Path(__file__).resolve().parents[1] / "hands"
+    folder = folder or Path(__file__).resolve().parents[2] / "hands"
     expected = {folder / SCHEMA_FILE: mapping_schema_text()}
     for name in shipped_mappings():
         expected[folder / name / "model.json"] = import_shipped(name).to_json()
@@ -627,7 +627,9 @@ def write_shipped(folder: Path | None = None, *, check: bool = False) -> list[Pa
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m service.core.mapping", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="python -m service.core.hand.mapping", description=__doc__
+    )
     group = parser.add_mutually_exclusive_group(required=True)
     group.add_argument("--schema", action="store_true", help="print the mapping JSON Schema")
     group.add_argument(

@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from service.core.hand_model import (
+from service.core.hand.model import (
     FINGER_ROLES,
     FingerSpec,
     HandModel,
@@ -582,7 +582,9 @@ def _wrist_base(model: HandModel) -> FloatArray:
 
 def _step_i_distances(arrays: HandArrays) -> FloatArray:
     """Step (i)'s hand constants, sampled over the joint ranges with the kernels' own FK."""
-    from service.core.kernels import link_poses_batch  # kernels import this module's types
+    from service.core.kinematics.kernels import (
+        link_poses_batch,  # kernels import this module's types
+    )
 
     lim = arrays.limits
     rng = np.random.default_rng(0)  # a fixed sample: the constants must not vary per process

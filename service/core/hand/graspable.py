@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from service.core.hand_model import HandModel
-from service.core.search import optimal_configurations
-from service.core.structure import arrays_for_model
+from service.core.hand.canonical import arrays_for_model
+from service.core.hand.model import HandModel
+from service.core.search.optimal import optimal_configurations
 
 # A flat object (5 mm high) across the widths a dexterous hand spans: if the thumb cannot
 # oppose the middle finger at any of these, no table of the hand would hold a single size.

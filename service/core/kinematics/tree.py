@@ -10,7 +10,7 @@ there (the wrist pose of an answer, in the object frame O). Nothing here depends
 finger roles beyond the order of the spheres, so a viewer or another planner can use it.
 
 Link order: the root link first, then every joint's child with parents before children (the
-order of :func:`service.core.structure.link_names`, which the solver's kernels share).
+order of :func:`service.core.hand.canonical.link_names`, which the solver's kernels share).
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from service.core.hand_model import FINGER_ROLES, HandModel, derived
-from service.core.structure import joint_order
+from service.core.hand.canonical import joint_order
+from service.core.hand.model import FINGER_ROLES, HandModel, derived
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]

@@ -1,7 +1,7 @@
 """The paper's quality measure (§2.3): parameters and plain-Python access to the factors.
 
-The factors themselves are compiled in :mod:`service.core.kernels` so the solver and these
-helpers share one implementation.
+The factors themselves are compiled in :mod:`service.core.kinematics.kernels` so the solver
+and these helpers share one implementation.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from service.core.kernels import height_quality, joint_quality, tip_quality
+from service.core.kinematics.kernels import height_quality, joint_quality, tip_quality
 
 __all__ = ["QualityParams", "height_quality", "joint_quality", "tip_quality"]
 

@@ -17,10 +17,19 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from service.core.answer import PhysicsSummary
-from service.core.hand_model import Execution, HandModel
-from service.core.ik import REF, row_size
-from service.core.kinematics import kinematics_for
-from service.core.lookup import (
+from service.core.hand.canonical import FloatArray, HandArrays, arrays_for_model
+from service.core.hand.model import Execution, HandModel
+from service.core.kinematics.tree import kinematics_for
+from service.core.postures.compute import (
+    execution_values,
+    finger_arrays_for,
+    postures_row_size,
+)
+from service.core.search.optimal import SearchParams, optimal_configurations
+from service.core.solve.configurations import Configurations, check_sizes
+from service.core.solve.ik import REF, row_size
+from service.core.solve.quality import QualityParams
+from service.core.table.lookup import (
     TableArrays,
     locate,
     locate_many,
@@ -28,16 +37,7 @@ from service.core.lookup import (
     table_solve_many,
     table_solve_one,
 )
-from service.core.postures import (
-    execution_values,
-    finger_arrays_for,
-    postures_row_size,
-)
-from service.core.quality import QualityParams
-from service.core.search import SearchParams, optimal_configurations
-from service.core.solver import Configurations, check_sizes
-from service.core.structure import FloatArray, HandArrays, arrays_for_model
-from service.core.table_path import CLIMBED, NOT_VALID, pack, table_solve_postures
+from service.core.table.path import CLIMBED, NOT_VALID, pack, table_solve_postures
 
 
 @dataclass(frozen=True)
@@ -215,7 +215,7 @@ class GraspTable:
 
     @cached_property
     def packed(self) -> Any:
-        """The compiled table path's arrays (:func:`service.core.table_path.pack`), made at
+        """The compiled table path's arrays (:func:`service.core.table.path.pack`), made at
         the first :meth:`answer_one` or box search: a build, which never calls either, does
         not load it."""
         return pack(
@@ -227,7 +227,7 @@ class GraspTable:
         )
 
     def answer_one(self, height: float, width: float, execution: Execution) -> TablePath:
-        """A request's whole table path in one compiled call (:mod:`service.core.table_path`):
+        """A request's whole table path in one compiled call (:mod:`service.core.table.path`):
         :meth:`solve_one`; where its row is not valid, :func:`climb_configuration`'s climb;
         the postures of the valid row under ``execution``."""
         clearance, force, stiffness = execution_values(execution)
@@ -279,7 +279,7 @@ class TablePath(NamedTuple):
     row: FloatArray  # the table's own row (the full search starts from its P_T-C)
     answer: FloatArray | None  # the valid row: the table's or the climb's; None if neither
     climbed: bool
-    postures: FloatArray | None  # the answer's postures row (service.core.postures layout)
+    postures: FloatArray | None  # the answer's postures row (service.core.postures.compute layout)
 
 
 class Location(NamedTuple):

@@ -18,13 +18,13 @@ import numpy as np
 from numba import njit
 from numba.typed import List
 
-from service.core.greedy import search_one
-from service.core.ik import HALLOW, INLIM, Q0, REF, STATUS, is_valid
-from service.core.kernels import pose_scratch
-from service.core.kinematics import KinematicArrays
-from service.core.lookup import TableArrays, table_solve_one
-from service.core.postures import FingerArrays, postures_one
-from service.core.structure import FloatArray, HandArrays
+from service.core.hand.canonical import FloatArray, HandArrays
+from service.core.kinematics.kernels import pose_scratch
+from service.core.kinematics.tree import KinematicArrays
+from service.core.postures.compute import FingerArrays, postures_one
+from service.core.search.greedy import search_one
+from service.core.solve.ik import HALLOW, INLIM, Q0, REF, STATUS, is_valid
+from service.core.table.lookup import TableArrays, table_solve_one
 
 # What table_solve_postures found for a size inside a region.
 TABLE_ROW = 0  # the table's own row is valid; postures of it
@@ -66,9 +66,9 @@ def table_solve_postures(
     stiffness: float,
     out: FloatArray,
 ) -> tuple[int, int]:
-    """:func:`~service.core.lookup.table_solve_one` into ``row``; where that row is not
+    """:func:`~service.core.table.lookup.table_solve_one` into ``row``; where that row is not
     valid, the greedy climb (steps and evaluations as in ``SearchParams``) from its P_T-C
-    into ``climbed``; then :func:`~service.core.postures.postures_one` of the valid one
+    into ``climbed``; then :func:`~service.core.postures.compute.postures_one` of the valid one
     under the execution parameters into ``postures``. ``out`` is the three one after the
     other (row, climbed: ``ik.row_size(n)`` each; postures: ``postures_row_size(n)``).
     Returns (the lookup's code: a region index or a negative refusal, TABLE_ROW, CLIMBED or

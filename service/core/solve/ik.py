@@ -14,10 +14,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from service.core.kernels import (
-    joint_quality,
-)
-from service.core.structure import (
+from service.core.hand.canonical import (
     C_SCAN,
     C_THUMB_AXIS,
     C_TURN_AXIS,
@@ -37,6 +34,9 @@ from service.core.structure import (
     FloatArray,
     HandArrays,
     IntArray,
+)
+from service.core.kinematics.kernels import (
+    joint_quality,
 )
 
 # Output row layout of solve_one (a flat float64 row keeps the compiled interface small); the
