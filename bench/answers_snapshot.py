@@ -37,11 +37,11 @@ SEED = 20261222
 
 
 def _queries(rng: np.random.Generator) -> dict[str, list[dict[str, Any]]]:
-    lo, hi = STEP, 0.2
-    sizes = [
-        {"height": float(h), "width": float(w)}
-        for h, w in rng.uniform(lo, hi - STEP, (SIZES, 2)).round(6)
-    ]
+    # most of them inside the hands' feasible domains, some beyond them and beyond the grid
+    heights = rng.uniform(STEP, 0.1, SIZES).round(6)
+    widths = rng.uniform(0.01, 0.13, SIZES).round(6)
+    heights[::10] = rng.uniform(0.1, 0.25, heights[::10].size).round(6)
+    sizes = [{"height": float(h), "width": float(w)} for h, w in zip(heights, widths, strict=True)]
     boxes = []
     for n in range(BOXES):
         size = rng.uniform(0.015, 0.25, 3).round(6)
