@@ -125,10 +125,15 @@ def compare(a: Path, b: Path, tol: float) -> int:
     before, after = json.loads(a.read_text()), json.loads(b.read_text())
     diffs: list[str] = []
     _diff(before, after, "", tol, diffs)
+    inexact: list[str] = []
+    _diff(before, after, "", 0.0, inexact)
     n = sum(len(v) for v in before["answers"].values())
     for line in diffs[:40]:
         print(line)
-    print(f"{n} answers compared, {len(diffs)} differences (tolerance {tol:g})")
+    print(
+        f"{n} answers compared, {len(diffs)} differences (tolerance {tol:g}), "
+        f"{len(inexact)} values not identical to the last bit"
+    )
     return 1 if diffs else 0
 
 

@@ -17,6 +17,7 @@ from scipy.spatial.transform import Rotation
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import perf_record
 from bench_http import build_table
 
 from service.core.answer import answer_json
@@ -85,6 +86,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--boxes", type=int, default=200)
     parser.add_argument("--plot", help="write the ranked candidates of one box here")
+    parser.add_argument(perf_record.NO_RECORD, action="store_true", help=perf_record.NO_RECORD_HELP)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         url = f"sqlite:///{Path(tmp) / 'bench.db'}"
@@ -102,7 +104,7 @@ def main() -> None:
     box_grasps(table, boxes[0])  # compile and warm
     answer_json(table_grasp(table, 0.03, 0.05))
     # One table answer timed beside each box, so that both see the same machine (a shared
-    # virtual machine's speed drifts by 2x within minutes): the ratio is the figure.
+    # virtual machine's speed drifts within minutes): the ratio is the figure.
     for label, support in (("no support", None), ("a support plane", TABLE_TOP)):
         times, one, answered = [], [], 0
         for box in boxes:
@@ -127,4 +129,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    perf_record.run("bench_box", main)

@@ -9,6 +9,8 @@ import os
 import tempfile
 import time
 
+import perf_record
+
 from offline.build import BuildParams, run_build
 from offline.grid import GridSpec
 
@@ -35,4 +37,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    perf_record.run("bench_build", main)

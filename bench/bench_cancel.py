@@ -23,6 +23,8 @@ import urllib.error
 import urllib.request
 from pathlib import Path
 
+import perf_record
+
 ROOT = Path(__file__).resolve().parents[1]
 TOKEN = "bench"
 
@@ -105,10 +107,11 @@ def one_run() -> dict[str, object]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument(perf_record.NO_RECORD, action="store_true", help=perf_record.NO_RECORD_HELP)
     args = parser.parse_args()
     for _ in range(args.runs):
         print(json.dumps(one_run()), flush=True)
 
 
 if __name__ == "__main__":
-    main()
+    perf_record.run("bench_cancel", main)

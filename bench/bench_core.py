@@ -8,6 +8,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import perf_record
 
 from service.core.hand.canonical import arrays_for
 from service.core.search.optimal import optimal_configurations
@@ -102,4 +103,4 @@ def table_path(optimal_s: float) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    perf_record.run("bench_core", main)

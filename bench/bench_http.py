@@ -8,7 +8,7 @@ repository root::
     .venv/bin/python bench/bench_http.py [--requests 20000] [--connections 16] [--rounds 3]
                                          [--constant]
 
-It builds the default table set (the paper's grid, 40,000 samples, a few seconds) with the
+It builds the default table set (the paper's grid, 40,000 samples) with the
 offline builder into a temporary SQLite store, starts
 ``python -m service`` on it and the trivial app on another port (loopback only), warms both
 up, then alternates rounds between them with a raw asyncio keep-alive HTTP/1.1 client (less
@@ -34,6 +34,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import perf_record
 from fastapi import FastAPI
 from pydantic import BaseModel
 
@@ -245,6 +246,7 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--resolution", type=float, default=0.001, help="table grid step, m")
     parser.add_argument("--batch-items", type=int, default=1000)
+    parser.add_argument(perf_record.NO_RECORD, action="store_true", help=perf_record.NO_RECORD_HELP)
     parser.add_argument(
         "--constant",
         action="store_true",
@@ -274,7 +276,9 @@ def main() -> None:
         }
         ours = start([sys.executable, "-m", "service"], env, ours_port)
         trivial = start(
-            [sys.executable, __file__, "--serve-trivial", str(trivial_port)], env, trivial_port
+            [sys.executable, __file__, "--serve-trivial", str(trivial_port), perf_record.NO_RECORD],
+            env,
+            trivial_port,
         )
         procs = {"grasp": ours, "trivial": trivial}
         servers = {"grasp": ours_port, "trivial": trivial_port}
@@ -282,7 +286,7 @@ def main() -> None:
             if args.constant:
                 servers["constant"] = free_port()
                 procs["constant"] = start(
-                    [sys.executable, __file__, "--serve-constant"],
+                    [sys.executable, __file__, "--serve-constant", perf_record.NO_RECORD],
                     {**env, "GRASP_PORT": str(servers["constant"])},
                     servers["constant"],
                 )
@@ -339,4 +343,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    perf_record.run("bench_http", main)

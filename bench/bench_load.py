@@ -28,6 +28,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import perf_record
 from bench_http import ROOT, build_table, feasible_sizes, free_port, start
 
 
@@ -80,6 +81,7 @@ def main() -> None:
     parser.add_argument("--batch-items", type=int, default=10_000)
     parser.add_argument("--heavy-clients", type=int, default=2)
     parser.add_argument("--resolution", type=float, default=0.001, help="table grid step, m")
+    parser.add_argument(perf_record.NO_RECORD, action="store_true", help=perf_record.NO_RECORD_HELP)
     args = parser.parse_args()
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -143,4 +145,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    perf_record.run("bench_load", main)

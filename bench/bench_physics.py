@@ -24,6 +24,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import perf_record
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -155,6 +156,7 @@ def main() -> None:
     parser.add_argument("--friction", type=float, default=PhysicsParams.friction)
     parser.add_argument("--mass", type=float, default=PhysicsParams.mass)
     parser.add_argument("--below", type=float, help="m under the grasp plane (default: h)")
+    parser.add_argument(perf_record.NO_RECORD, action="store_true", help=perf_record.NO_RECORD_HELP)
     args = parser.parse_args()
     params = PhysicsParams(friction=args.friction, mass=args.mass, below=args.below)
     hands = args.hand or ["allegro_right", "allegro_left", "leap_right"]
@@ -186,4 +188,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    perf_record.run("bench_physics", main)

@@ -12,6 +12,7 @@ import argparse
 import time
 
 import numpy as np
+import perf_record
 
 from service.core.hand.model import load_hand
 from service.core.postures.compute import grasp_postures, many_postures
@@ -25,6 +26,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--hand", default="allegro_right")
     parser.add_argument("--n", type=int, default=100_000, help="batch size")
+    parser.add_argument(perf_record.NO_RECORD, action="store_true", help=perf_record.NO_RECORD_HELP)
     args = parser.parse_args()
     model = load_hand(args.hand)
     h0 = np.array([s[0] for s in SIZES])
@@ -63,4 +65,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    perf_record.run("bench_postures", main)

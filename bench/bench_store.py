@@ -1,7 +1,7 @@
 """Benchmark of the table store: the paper's full grid (40,000 samples) in and out of SQLite.
 
-Why a script and not a test: timings depend on the machine; the figures go into the closing
-note. Run from the repository root::
+Why a script and not a test: timings depend on the machine; the figures go into
+docs/performance.md (``--no-record``: printed only). Run from the repository root::
 
     .venv/bin/python bench/bench_store.py [--side 200] [--repeat 3] [--url sqlite:///...]
 
@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import perf_record
 from sqlalchemy.orm import Session, sessionmaker
 
 from service.store import db, repository
@@ -84,6 +85,7 @@ def main() -> None:
     parser.add_argument("--side", type=int, default=200, help="grid points per axis")
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--url", default=None)
+    parser.add_argument(perf_record.NO_RECORD, action="store_true", help=perf_record.NO_RECORD_HELP)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         url = args.url or f"sqlite:///{Path(tmp) / 'bench.db'}"
@@ -106,4 +108,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    perf_record.run("bench_store", main)

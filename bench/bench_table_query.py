@@ -21,6 +21,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import perf_record
 from bench_http import build_table
 
 from service.core.answer import row_valid
@@ -31,6 +32,7 @@ from service.core.table.lookup import NO_FITTED_REGION
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, default=2000, help="in-region sizes to try")
+    parser.add_argument(perf_record.NO_RECORD, action="store_true", help=perf_record.NO_RECORD_HELP)
     args = parser.parse_args()
     from service.core.table.grasp_table import GraspTable
     from service.store import db, repository
@@ -88,4 +90,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    perf_record.run("bench_table_query", main)

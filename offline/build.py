@@ -28,7 +28,7 @@ from offline.sweep import SweepResult, sweep
 from offline.validate import grid_stats, off_grid_stats
 from service.core.hand.model import HandModel
 from service.core.search.optimal import SearchParams
-from service.core.solve import ik
+from service.core.solve import layout
 from service.core.solve.quality import QualityParams
 from service.core.table.grasp_table import GraspTable, RegionFit
 from service.core.warmup import warm_kernels
@@ -119,17 +119,17 @@ def sample_columns(sw: SweepResult, part: PartitionResult) -> dict[str, Any]:
         "height": sw.heights.ravel(),
         "width": sw.widths.ravel(),
         "feasible": sw.valid.ravel(),
-        "status": rows[:, ik.STATUS].astype(int),
+        "status": rows[:, layout.STATUS].astype(int),
         "region": np.where(part.region_of.ravel() >= 0, part.region_of.ravel(), np.nan),
-        "ref_x": rows[:, ik.REF],
-        "ref_y": rows[:, ik.REF + 1],
-        "ref_z": rows[:, ik.REF + 2],
-        "q": np.nan_to_num(rows[:, ik.QUAL]),
-        "q_hand": np.nan_to_num(rows[:, ik.QUAL + 1]),
-        "q_fingertips": np.nan_to_num(rows[:, ik.QUAL + 2]),
-        "q_height": np.nan_to_num(rows[:, ik.QUAL + 3]),
-        "allowed_height": rows[:, ik.HALLOW],
-        "joints": rows[:, ik.Q0 :],
+        "ref_x": rows[:, layout.REF],
+        "ref_y": rows[:, layout.REF + 1],
+        "ref_z": rows[:, layout.REF + 2],
+        "q": np.nan_to_num(rows[:, layout.QUAL]),
+        "q_hand": np.nan_to_num(rows[:, layout.QUAL + 1]),
+        "q_fingertips": np.nan_to_num(rows[:, layout.QUAL + 2]),
+        "q_height": np.nan_to_num(rows[:, layout.QUAL + 3]),
+        "allowed_height": rows[:, layout.HALLOW],
+        "joints": rows[:, layout.Q0 :],
         "q_table": part.q_table.ravel(),
         "table_valid": np.where(sw.valid.ravel(), part.table_valid.ravel(), np.nan),
     }

@@ -9,14 +9,14 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from pydantic import ValidationError
-
+from offline.cli_defaults import default_hand
+from offline.cli_hands import add_hand_commands
+from offline.cli_tables import add_table_commands
 from offline.extras import MissingExtra, require_figures
 from service.core.answer import grasp_answers
 from service.core.hand.model import HandModel, available_hands, load_hand
 from service.core.search.optimal import optimal_configurations
 from service.core.solve.quality import QualityParams
-from service.settings import Settings, get_settings
 from service.store import db
 from service.store.errors import StoreError
 from service.store.hands import load_stored_hand
@@ -27,14 +27,6 @@ def _positive(text: str) -> float:
     if not (value > 0 and value < float("inf")):
         raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
     return value
-
-
-def default_hand() -> str:
-    """The server's default hand (``GRASP_DEFAULT_HAND``): the commands' default ``--hand``."""
-    try:
-        return get_settings().default_hand
-    except ValidationError:  # another GRASP_ setting is malformed: the server would refuse it
-        return str(Settings.model_fields["default_hand"].default)
 
 
 def stored_hand(name: str, database_url: str | None) -> HandModel:
@@ -103,11 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--json", action="store_true", help="print the /grasp-shaped answer")
     solve.add_argument("--plot", metavar="FILE.png", help="draw hand and object (paper Fig. 10)")
     solve.set_defaults(func=_cmd_solve)
-    from offline.cli_tables import add_table_commands
-
     add_table_commands(sub)
-    from offline.cli_hands import add_hand_commands
-
     add_hand_commands(sub)
     return parser
 

@@ -9,6 +9,7 @@ import math
 import sys
 from collections.abc import Callable
 
+from offline.cli_defaults import default_hand
 from offline.extras import MissingExtra, require_figures
 from offline.grid import GridSpec
 from service.core.solve.quality import QualityParams
@@ -163,8 +164,6 @@ def _count(text: str) -> int:
 
 
 def add_table_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    from offline.cli import default_hand
-
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--database-url", help="SQLAlchemy URL (default: GRASP_DATABASE_URL)")
     build = sub.add_parser("build", parents=[common], help="sweep, fit, validate, publish")

@@ -1,8 +1,8 @@
 """A build's heartbeat: a thread that reports the job alive for the whole build.
 
 Why a thread: the server declares a job dead after ``GRASP_JOB_STALE_SECONDS`` without a
-heartbeat, so a beat tied to progress dies in any long step (compiling the kernels takes half a
-minute or more on a cold cache, a gap-filling pass can take seconds). The thread beats every
+heartbeat, so a beat tied to progress dies in any long step (compiling the kernels on a cold
+cache, a long gap-filling pass). The thread beats every
 ``HEARTBEAT_SECONDS`` with the phase and progress the build last set; "alive" then means "the
 process runs", never "it finished a step". When a beat finds the job ended elsewhere (cancelled
 through the API, failed by the watchdog) the thread interrupts the build: SIGTERM to the main

@@ -22,7 +22,7 @@ import numpy as np
 from offline.sweep import SweepResult
 from service.core.hand.canonical import HandArrays
 from service.core.hand.model import HandModel
-from service.core.solve import ik
+from service.core.solve import layout
 from service.core.solve.configurations import solve_configurations
 from service.core.solve.quality import QualityParams
 from service.core.table.surfaces import QuadraticSurface
@@ -77,14 +77,14 @@ def partition(
     heights = result.heights
     widths = result.widths
     feasible = result.valid
-    optimal_ref = result.rows[..., ik.REF : ik.REF + 3]
+    optimal_ref = result.rows[..., layout.REF : layout.REF + 3]
     n_h, n_w = feasible.shape
     region_of = np.full((n_h, n_w), -1)
     reference = np.full((n_h, n_w, 3), np.nan)
     q_table = np.full((n_h, n_w), np.nan)
     table_valid = np.zeros((n_h, n_w), dtype=bool)
     regions: list[RegionResult] = []
-    slack = result.rows[..., ik.HALLOW] - (heights + result.height_margin)
+    slack = result.rows[..., layout.HALLOW] - (heights + result.height_margin)
     part3 = feasible & (slack > SLACK)
     ceiling = np.array(
         [heights[part3[:, j], j].max() if part3[:, j].any() else np.nan for j in range(n_w)]

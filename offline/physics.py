@@ -11,7 +11,7 @@ inside the box deeper than ``penetration_limit``, and no two fingers, or a finge
 interpenetrating deeper than that (structural pairs excluded, see :class:`StaticPlan`).
 
 Everything is plain data (frozen dataclasses of floats and strings), so :func:`check_grasps`
-sends grasps to a process pool as they are; each check builds its own MuJoCo model (~5 ms).
+sends grasps to a process pool as they are; each check builds its own MuJoCo model.
 """
 
 from __future__ import annotations
@@ -42,7 +42,8 @@ from offline.mjcf import (
 )
 from offline.workers import build_pool, stop
 from service.core.hand.canonical import joint_order
-from service.core.hand.model import FINGER_ROLES, HandModel
+from service.core.hand.model import HandModel
+from service.core.hand.roles import FINGER_ROLES
 
 Vec3 = tuple[float, float, float]
 GRAVITY = 9.81  # m/s²
@@ -459,7 +460,7 @@ def check_grasp(
     plan: StaticPlan | None = None,
 ) -> GraspPhysics:
     """The physics check of one grasp (module docstring); ``plan`` from :func:`static_plan`
-    saves ~10 ms per grasp when many of one hand are checked."""
+    saves deriving it again for every grasp when many of one hand are checked."""
     start = time.perf_counter()
     p = params or PhysicsParams()
     plan = plan or static_plan(model, p)
@@ -491,8 +492,9 @@ def check_grasps(
     progress: Callable[[float], None] | None = None,
 ) -> list[GraspPhysics]:
     """:func:`check_grasp` for many grasps of one hand, in order. ``workers`` > 1 (None: one
-    per core) runs them on the build's process pool (``offline.workers``); one grasp is
-    ~0.15 s of one core (docs/physics.md). ``progress(fraction)`` after each grasp."""
+    per core) runs them on the build's process pool (``offline.workers``); the cost of one grasp
+    is measured by ``bench/bench_physics.py`` (docs/performance.md). ``progress(fraction)``
+    after each grasp."""
     p = params or PhysicsParams()
     plan = static_plan(model, p)
     items = list(grasps)

@@ -10,9 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from service.core.hand.canonical import arrays_for_model
 from service.core.hand.model import HandModel
-from service.core.kinematics.kernels import link_poses_batch
+from service.core.kinematics.tree import collision_geometry
 from service.core.solve.configurations import Configurations
 
 _EDGES = [(a, b) for a, b in itertools.combinations(range(8), 2) if bin(a ^ b).count("1") == 1]
@@ -20,19 +19,13 @@ _EDGES = [(a, b) for a, b in itertools.combinations(range(8), 2) if bin(a ^ b).c
 
 def box_corners(model: HandModel, configs: Configurations, i: int = 0) -> list[np.ndarray]:
     """(8, 3) corners of every collision box in the object frame for configuration ``i``."""
-    arrays = arrays_for_model(model)
-    poses = link_poses_batch(configs.joints[i : i + 1], arrays)[0]
-    wr = configs.wrist_rotation[i]
-    wp = configs.wrist_position[i]
+    g = collision_geometry(
+        model, configs.joints[i], configs.wrist_rotation[i], configs.wrist_position[i]
+    )
     signs = np.array([[1 if v & m else -1 for m in (1, 2, 4)] for v in range(8)], dtype=float)
-    out = []
-    for b in range(arrays.box_link.shape[0]):
-        link = poses[arrays.box_link[b]]
-        rot = link[:3, :3] @ arrays.box_rot[b]
-        centre = link[:3, :3] @ arrays.box_pos[b] + link[:3, 3]
-        corners = centre + (signs * arrays.box_half[b]) @ rot.T
-        out.append(corners @ wr.T + wp)
-    return out
+    return [
+        g.box_centre[b] + (signs * g.box_half[b]) @ g.box_rot[b].T for b in range(len(g.box_link))
+    ]
 
 
 def plot_grasp(model: HandModel, configs: Configurations, path: str, i: int = 0) -> None:

@@ -29,7 +29,7 @@ from offline.workers import build_pool, stop
 from service.core.hand.canonical import arrays_for_model, with_limit_margin
 from service.core.hand.model import HandModel
 from service.core.search.optimal import SearchParams, optimal_configurations
-from service.core.solve import ik
+from service.core.solve import ik, layout
 from service.core.solve.configurations import solve_configurations
 from service.core.solve.quality import QualityParams
 
@@ -94,9 +94,9 @@ def sweep_column(
 ) -> ColumnResult:
     true_arrays = arrays_for_model(hand)
     arrays = with_limit_margin(true_arrays, limit_margin)
-    rows = np.full((heights.size, ik.row_size(len(hand.actuated_joint_names))), np.nan)
-    rows[:, ik.STATUS] = ik.PRUNED
-    rows[:, ik.QUAL : ik.QUAL + 4] = 0.0
+    rows = np.full((heights.size, layout.row_size(len(hand.actuated_joint_names))), np.nan)
+    rows[:, layout.STATUS] = ik.PRUNED
+    rows[:, layout.QUAL : layout.QUAL + 4] = 0.0
     evals = np.zeros(heights.size, dtype=np.int64)
     valid = np.zeros(heights.size, dtype=bool)
     warm = replace(search, first_step=min(WARM_FIRST_STEP, search.first_step))
@@ -165,7 +165,7 @@ def sweep(
     search = search or SearchParams()
     heights = grid.heights + height_margin
     widths = grid.widths
-    rows = np.empty((heights.size, widths.size, ik.row_size(len(hand.actuated_joint_names))))
+    rows = np.empty((heights.size, widths.size, layout.row_size(len(hand.actuated_joint_names))))
     evals = np.zeros((heights.size, widths.size), dtype=np.int64)
     valid = np.zeros((heights.size, widths.size), dtype=bool)
     own: ProcessPoolExecutor | None = None
@@ -249,7 +249,7 @@ def fill_gaps(
         idx = np.array(pairs)
         h = heights[idx[:, 0]]
         w = widths[idx[:, 1]]
-        starts = rows[idx[:, 2], idx[:, 3], ik.REF : ik.REF + 3]
+        starts = rows[idx[:, 2], idx[:, 3], layout.REF : layout.REF + 3]
         res = optimal_configurations(arrays, h, w, quality, warm, starts=starts)
         found = res.configurations
         if limit_margin:

@@ -8,7 +8,7 @@ import numpy as np
 
 from offline.partition import PartitionResult
 from offline.sweep import SweepResult
-from service.core.solve import ik
+from service.core.solve import layout
 from service.core.solve.configurations import solve_configurations
 from service.core.solve.quality import QualityParams
 from service.core.table.grasp_table import GraspTable, optimal_with_table, table_configurations
@@ -30,7 +30,7 @@ def ratio_stats(q_table: np.ndarray, q_opt: np.ndarray) -> dict[str, Any]:
 
 def grid_stats(sweep: SweepResult, part: PartitionResult) -> dict[str, Any]:
     feasible = sweep.valid
-    q_opt = sweep.rows[..., ik.QUAL][feasible]
+    q_opt = sweep.rows[..., layout.QUAL][feasible]
     return {
         "q_ratio_grid": ratio_stats(part.q_table[feasible], q_opt),
         "table_valid_fraction": float(part.table_valid[feasible].mean()) if feasible.any() else 0,

@@ -6,7 +6,7 @@ handler, so a cancel (SIGTERM to the builder's process group) made each of them 
 holding the store open. Each worker therefore asks Linux for SIGKILL when its parent dies
 (``PR_SET_PDEATHSIG``; elsewhere it is a no-op) and ignores SIGTERM and Ctrl-C: the builder
 handles them for the whole build and stops its pool, whose workers finish the column they are
-on (tens of milliseconds) and exit. Killing them instead is not safe: a worker killed while
+on (a short wait) and exit. Killing them instead is not safe: a worker killed while
 writing its result leaves half a message in the result pipe, and the pool's manager thread then
 waits for the rest forever, and with it the builder's exit.
 """

@@ -5,7 +5,7 @@
 # The root file system may be read-only (docker run --read-only), and numba needs its cache
 # folder writable even to read it, so the cache lives on the /data volume, one folder per image
 # cache (/data/numba-cache/<seed id>): a first start copies the image's warm cache there (built
-# for the build machine's CPU: loaded in about a second), later starts on the same volume reuse
+# for the build machine's CPU: loaded, not compiled), later starts on the same volume reuse
 # it, and on another CPU numba compiles into it before /readyz says ready (the next start loads
 # those). Another image gets a folder of its own, so an upgrade never loads stale kernels and
 # replicas of two versions sharing a volume never race. The copy goes to a temporary folder

@@ -4,7 +4,7 @@
 #   eval "$(scripts/container-runtime.sh)"      # then: $GRASP_CONTAINER_CMD build ... .
 #   scripts/container-runtime.sh --dotenv       # KEY=VALUE lines (what tests/container reads)
 #
-# What it does, each step skipped when already done (so a second run takes a second or two):
+# What it does, each step skipped when already done (so a second run does almost nothing):
 #   1. A working Docker engine (`docker info` succeeds): use it, with the Dockerfile's default
 #      base image. Nothing is installed.
 #   2. Otherwise podman with runc (Debian's packages podman, runc, uidmap, debootstrap,

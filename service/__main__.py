@@ -36,8 +36,8 @@ def main() -> None:
     from service.store import db
 
     db.upgrade_to_head(settings.database_url)
-    # Compiled into numba's cache once here, so that every worker loads its kernels in about
-    # a second, before it accepts requests, instead of compiling them side by side.
+    # Compiled into numba's cache once here, so that every worker loads its kernels quickly
+    # from it, before it accepts requests, instead of compiling them side by side.
     warm_kernels(settings.default_hand)
     logging.getLogger("service").info("starting workers", extra={"workers": settings.workers})
     uvicorn.run(

@@ -34,11 +34,12 @@ class Settings(BaseSettings):
     log_level: Literal["critical", "error", "warning", "info", "debug"] = "info"
     # json: one JSON object per line (for log collectors); plain: one readable line per record.
     log_format: Literal["json", "plain"] = "json"
-    # One log line per request: off by default, it costs ~10% of a table query's time.
+    # One log line per request: off by default, it costs a noticeable share of a table query's
+    # time.
     access_log: bool = False
     # FastAPI's own OpenTelemetry instrumentation (spans, metrics, logs), for a process that
     # configures an OpenTelemetry SDK. Off: /metrics (Prometheus) only, and a request skips
-    # FastAPI's per-request check for a configured provider (~7 µs, a few % of POST /grasp).
+    # FastAPI's per-request check for a configured provider (a small share of POST /grasp).
     opentelemetry: bool = False
 
     # The hand of requests that name none (any stored hand: shipped or imported).
@@ -57,8 +58,9 @@ class Settings(BaseSettings):
     # A queued or running job without a heartbeat for this long is failed (its process died).
     job_stale_seconds: float = Field(default=60.0, gt=0)
     # At start the server waits this long for its kernels before it accepts requests: loading
-    # them from the cache takes about a second, so a worker never answers 503 warming_up then;
-    # compiling them (a CPU the cache was not built for, ~30 s) goes on after, in the background.
+    # them from the cache takes far less, so a worker never answers 503 warming_up then;
+    # compiling them (a CPU the cache was not built for: longer) goes on after, in the
+    # background. Measured times to ready: docs/performance.md.
     kernel_wait_seconds: float = Field(default=10.0, ge=0)
     # While the default hand has no table set and its build failed, it is started again after
     # BUILD_RETRY_SECONDS, doubling per consecutive failure up to BUILD_RETRY_MAX_SECONDS, at

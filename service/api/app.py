@@ -20,7 +20,7 @@ from service.api.docs import install_docs
 from service.api.examples import install_openapi
 from service.api.metrics import Metrics, MetricsMiddleware
 from service.api.routers import admin, box, grasp, hands, ops, tables
-from service.api.schemas import GraspBatchRequest, GraspRequest
+from service.api.schemas import BoxGraspRequest, GraspBatchRequest, GraspRequest
 from service.api.state import AppState
 from service.api.viewer import install_viewer
 from service.logs import configure_logging
@@ -73,7 +73,7 @@ def create_app(settings: Settings | None = None, *, tune: bool = False) -> FastA
         app.include_router(module.router)
     install_docs(app)
     install_viewer(app)
-    install_openapi(app, [GraspRequest, GraspBatchRequest])
+    install_openapi(app, [GraspRequest, GraspBatchRequest], [BoxGraspRequest])
     return app
 
 

@@ -23,7 +23,7 @@ from service.core.grasp import Refusal, table_grasps
 # A result as (item index, status, its JSON by the BatchResult schema). Each answer is
 # serialised as soon as it is built (service.core.grasp.table_grasps): 10,000 answers kept
 # as dicts (a million containers) would make the collector walk them all, holding the GIL (and
-# the event loop) for a few hundred ms.
+# the event loop) for long enough to stall table queries.
 Serialised = tuple[int, int, bytes]
 
 
@@ -105,11 +105,12 @@ def grasp_batch(
     return results
 
 
-# Answers a batch builds between two offers of the GIL to other threads (~0.1-0.2 ms each).
+# Answers a batch builds between two offers of the GIL to other threads (each far shorter than
+# the switch interval).
 # Building them is Python: a thread waiting for the GIL gets it only at a forced switch
 # (every GRASP switch interval, 1 ms), and where two batches build side by side the event loop
 # competes with both at every one of a request's GIL hand-overs (each socket call, each
-# compiled kernel): table queries waited up to ~0.5 s (``bench/bench_load.py``).
+# compiled kernel): table queries waited far past their target (``bench/bench_load.py``).
 YIELD_EVERY = 4
 
 # Bytes per piece of a batch answer (a 10,000-item answer is ~40 MB).
@@ -122,7 +123,8 @@ def batch_chunks(results: list[Serialised]) -> list[bytes]:
 
     Why pieces: the event loop writes a response to its socket in one call per piece, and a
     40 MB one in one piece (with the copies h11 and asyncio make of it) held the loop, and every
-    table query waiting on it, for ~100 ms; one join of them all held the GIL as long."""
+    table query waiting on it, long enough to show in their latency; one join of them all held
+    the GIL as long."""
     succeeded = sum(1 for _, status, _ in results if status == 200)
     empty = BATCH_RESULTS.envelope(len(results), succeeded)  # b'{..."results":[]}'
     chunks = [empty[:-2]]

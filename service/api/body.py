@@ -1,17 +1,28 @@
-"""Request bodies read by the routes themselves, as FastAPI's own parsing would answer them.
+"""Request bodies read by the routes themselves, as FastAPI's own parsing would answer them, and
+the answers they write.
 
-The grasp routes read their raw body and validate it with pydantic's JSON parser
-(``model_validate_json``): FastAPI's parsing (``json.loads``, then validation of the Python
-objects) costs about as much as a table query. Errors map as FastAPI's handlers map them.
+The grasp routes (``POST /grasp``, ``POST /grasp/box``; the batch, off the event loop, through
+:func:`parse_json_body` too) read their raw body with :func:`read_body`, which validates it
+with pydantic's JSON parser (``model_validate_json``): FastAPI's parsing (``json.loads``, then
+validation of the Python objects) costs about as much as a table query. Errors map as
+FastAPI's handlers map them. They answer through :func:`json_response`: orjson writes the
+answer's plain dicts, lists, floats and strings as they are, where FastAPI's
+``response_model`` would validate our own output against its schema first (the schemas still
+document the routes; tests check the bytes are the schema's).
 """
 
 from __future__ import annotations
 
 from typing import TypeVar
 
+import orjson
 from pydantic import BaseModel, ValidationError
+from starlette.requests import Request
+from starlette.responses import Response
 
 from service.api.errors import NOT_JSON, ApiError, validation_failure
+from service.api.schemas import BoxGraspResponse
+from service.core.answer import GraspAnswer
 
 Body = TypeVar("Body", bound=BaseModel)
 UTF8_BOM = b"\xef\xbb\xbf"  # Python's JSON parser, which FastAPI uses, skips it too
@@ -38,3 +49,16 @@ def parse_json_body(model: type[Body], body: bytes, content_type: str | None) ->
         return model.model_validate_json(body.removeprefix(UTF8_BOM))
     except ValidationError as exc:
         raise validation_failure(exc.errors()) from None
+
+
+async def read_body(request: Request, model: type[Body]) -> Body:
+    """The request's raw body validated by ``model`` (:func:`parse_json_body`)."""
+    return parse_json_body(model, await request.body(), request.headers.get("content-type"))
+
+
+def json_response(content: GraspAnswer | BoxGraspResponse) -> Response:
+    """``content`` as the 200 answer (non-finite floats as null, as JSON has none): the bytes
+    :func:`service.core.answer.answer_json` writes for an answer, by the same orjson call."""
+    return Response(
+        orjson.dumps(content, option=orjson.OPT_SERIALIZE_NUMPY), media_type="application/json"
+    )

@@ -14,7 +14,10 @@ from service.api.errors import ApiError
 from service.api.state import AppState
 
 
-def get_state(request: Request) -> AppState:
+async def get_state(request: Request) -> AppState:
+    """The app's state; every route takes it through :data:`StateDep`. A coroutine, so FastAPI
+    calls it on the event loop (a plain function would cost every request, table queries
+    too, a hop to a worker thread)."""
     state: AppState = request.app.state.grasp
     return state
 

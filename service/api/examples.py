@@ -2,18 +2,21 @@
 
 Request examples are inputs, written here. Answer examples are real answers of the default
 build (the paper's 1 mm grid, table set 1), recorded in ``openapi_examples.json`` by
-``python -m service.api.examples DATABASE_URL`` (a test checks they still fit the schemas).
+``python -m service.api.record_examples DATABASE_URL`` (a test checks they still fit the
+schemas; the recorder runs the app, so it is a module of its own, which the app never imports).
 """
 
 from __future__ import annotations
 
 import json
-import sys
+from collections.abc import Sequence
 from functools import lru_cache
 from importlib import resources
 from typing import Any
 
 from fastapi import FastAPI
+from fastapi.encoders import jsonable_encoder
+from fastapi.openapi.models import Schema
 from fastapi.openapi.utils import get_openapi
 from pydantic import BaseModel
 from pydantic.json_schema import models_json_schema
@@ -100,9 +103,29 @@ def error_examples(status: int) -> dict[str, Any]:
     }
 
 
-def install_openapi(app: FastAPI, body_models: list[type[BaseModel]]) -> None:
-    """Generate the app's OpenAPI with ``body_models`` among its components (FastAPI only
-    adds the models of parameters it parses itself) and the recorded error examples."""
+def _as_fastapi_writes(schema: dict[str, Any]) -> dict[str, Any]:
+    """A component schema as FastAPI writes those of the models it parses itself: through its
+    ``Schema`` model (its key order) without nulls (no ``"default": null``)."""
+    written: dict[str, Any] = jsonable_encoder(
+        Schema.model_validate(schema), by_alias=True, exclude_none=True
+    )
+    return written
+
+
+def install_openapi(
+    app: FastAPI,
+    body_models: list[type[BaseModel]],
+    parsed_models: Sequence[type[BaseModel]] = (),
+) -> None:
+    """Generate the app's OpenAPI with the models of the bodies the routes read themselves
+    among its components (FastAPI only adds the models of parameters it parses itself) and the
+    recorded error examples.
+
+    ``body_models`` are written as pydantic writes them, after FastAPI's own; ``parsed_models``
+    (and the models they hold) as FastAPI writes the models it parses, sorted among its own:
+    ``BoxGraspRequest``, which FastAPI parsed until ``POST /grasp/box`` read its own body,
+    keeps the document it had.
+    """
 
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is not None:
@@ -113,8 +136,15 @@ def install_openapi(app: FastAPI, body_models: list[type[BaseModel]]) -> None:
             description=app.description,
             routes=app.routes,
         )
-        _, defs = models_json_schema([(m, "validation") for m in body_models], ref_template=REF)
         components = spec.setdefault("components", {}).setdefault("schemas", {})
+        if parsed_models:
+            _, defs = models_json_schema(
+                [(m, "validation") for m in parsed_models], ref_template=REF
+            )
+            for name, schema in defs.get("$defs", {}).items():
+                components.setdefault(name, _as_fastapi_writes(schema))
+            components = spec["components"]["schemas"] = dict(sorted(components.items()))
+        _, defs = models_json_schema([(m, "validation") for m in body_models], ref_template=REF)
         for name, schema in defs.get("$defs", {}).items():
             components.setdefault(name, schema)
         found = recorded()
@@ -140,55 +170,3 @@ def install_openapi(app: FastAPI, body_models: list[type[BaseModel]]) -> None:
         return spec
 
     app.openapi = openapi  # type: ignore[method-assign]
-
-
-def record(url: str) -> dict[str, Any]:
-    """Answers and errors of the service on the store at ``url`` (its default hand active)."""
-    import tempfile
-    import time
-
-    from fastapi.testclient import TestClient
-
-    from service.api.app import create_app
-    from service.settings import Settings
-
-    app = create_app(Settings(database_url=url, build_on_start=False))
-    errors: dict[str, Any] = {}
-    with TestClient(app) as client:
-        ask = client.post
-        while ask("/grasp", json={"height": 0.05, "width": 0.06}).status_code == 503:
-            time.sleep(0.5)
-        answer = ask("/grasp", json=REQUESTS["GraspRequest"]["table"]["value"]).json()
-        batch = ask("/grasp/batch", json=REQUESTS["GraspBatchRequest"]["three"]["value"]).json()
-        for body in (
-            {"height": -0.01, "width": 0.06},
-            {"width": 0.06},
-            {"height": 0.3, "width": 0.06},
-            {"height": 0.2, "width": 0.2},
-            {"height": 0.05, "width": 0.06, "hand": "shadow_hand"},
-        ):
-            r = ask("/grasp", json=body)
-            errors.setdefault(r.json()["error"], {"status": r.status_code, "body": r.json()})
-        r = ask("/grasp", content=b"{height: 1}", headers={"Content-Type": "application/json"})
-        errors.setdefault(r.json()["error"], {"status": r.status_code, "body": r.json()})
-    with tempfile.TemporaryDirectory() as empty:  # a store without tables: no_table
-        app = create_app(Settings(database_url=f"sqlite:///{empty}/x.db", build_on_start=False))
-        with TestClient(app) as client:
-            r = client.post("/grasp", json={"height": 0.05, "width": 0.06})
-            errors.setdefault(r.json()["error"], {"status": r.status_code, "body": r.json()})
-    return {"answer": answer, "batch": batch, "errors": errors}
-
-
-def main(argv: list[str]) -> int:
-    if len(argv) != 1:
-        print("usage: python -m service.api.examples DATABASE_URL", file=sys.stderr)
-        return 2
-    target = resources.files("service.api").joinpath(EXAMPLES_FILE)
-    with resources.as_file(target) as path:
-        path.write_text(json.dumps(record(argv[0]), indent=1) + "\n")
-        print(path)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main(sys.argv[1:]))

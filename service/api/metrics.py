@@ -1,7 +1,8 @@
 """Prometheus metrics: requests and latencies per route template, served versions, builds.
 
 Each app has its own registry (tests create many apps in one process). The middleware is
-plain ASGI, not Starlette's ``BaseHTTPMiddleware`` (which costs ~100 µs a request), and caches
+plain ASGI, not Starlette's ``BaseHTTPMiddleware`` (whose cost per request is a large share of
+a table query's), and caches
 the labelled children so a request pays two dictionary look-ups and two updates. With
 ``GRASP_WORKERS`` > 1 each worker reports its own numbers.
 """
@@ -24,7 +25,8 @@ QUERY_METHOD = "grasp.method"
 
 BUILD_BUCKETS = (1.0, 2.0, 5.0, 10.0, 20.0, 30.0, 60.0, 120.0, 300.0, 600.0, 1800.0, 3600.0)
 
-# 50 µs .. 10 s: a table query is ~0.1 ms, an optimal search 5-10 ms, a full batch ~0.5 s.
+# 50 µs .. 10 s: from a table query, through an optimal search, to a full batch (their
+# measured times: docs/performance.md).
 LATENCY_BUCKETS = (
     0.00005, 0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005, 0.01,
     0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0,

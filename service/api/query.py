@@ -10,11 +10,11 @@ search) is a separate function, for the routes to run off the event loop; batche
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Any
 
 from service.api.errors import ApiError
 from service.api.schemas import ExecutionOptions, GraspRequest
 from service.api.served import ServedTable, hand_context
+from service.api.state import AppState
 from service.core.answer import GraspAnswer, Pose
 from service.core.grasp import (
     MAX_OPTIMAL_SIZE,
@@ -65,21 +65,21 @@ def pose_of(request: GraspRequest) -> Pose | None:
     return None if pose is None else Pose.from_position_quaternion(pose.position, pose.orientation)
 
 
-def served_table(state: Any, name: str | None) -> ServedTable:
+def served_table(state: AppState, name: str | None) -> ServedTable:
     """The served table of the hand a request names (or the default), its kernels ready;
     raises ``warming_up``, ``unknown_hand`` or ``no_table``."""
     state.require_kernels()
     hand = resolve_hand(name, state.settings.default_hand)
-    served: ServedTable | None = state.served(hand)
+    served = state.served(hand)
     if served is None:
         raise state.no_table(hand)
     return served
 
 
-def table_query(state: Any, request: GraspRequest) -> GraspAnswer | Deferred:
+def table_query(state: AppState, request: GraspRequest) -> GraspAnswer | Deferred:
     """One object by the table, on the event loop: one compiled call (the row, where it is
-    not valid, 4% of sizes, the short climb from it, and the postures;
-    :mod:`service.core.table.path`, ``bench/bench_table_query.py``): in
+    not valid, a small share of sizes, the short climb from it, and the postures;
+    :mod:`service.core.table.path`; ``bench/bench_table_query.py``, docs/performance.md): in
     ``bench/bench_http.py`` a hop to a worker thread for the climb cost more server time than
     the climb. Where the climb misses too, the :class:`Deferred` query for
     :func:`finish_search`, off the loop.
@@ -96,7 +96,8 @@ def table_query(state: Any, request: GraspRequest) -> GraspAnswer | Deferred:
 
 
 def searched(query: Deferred) -> GraspAnswer:
-    """A deferred table query by the full search (0.2% of sizes, ~1 ms; off the loop)."""
+    """A deferred table query by the full search (the few sizes the climb misses,
+    docs/performance.md; off the loop)."""
     return answered(finish_search(query))
 
 
@@ -109,7 +110,8 @@ def grasp_optimal(
     quality: QualityParams,
     execution: Execution | None = None,
 ) -> GraspAnswer:
-    """One object by the full search (~5 ms, ``bench/bench_core.py``); run it off the loop."""
+    """One object by the full search (far longer than a table answer: ``bench/bench_core.py``,
+    docs/performance.md); run it off the loop."""
     table = None if served is None else served.table
     return answered(optimal_grasp(model, table, h, w, quality, pose=pose, execution=execution))
 

@@ -1,6 +1,6 @@
 """Request and response bodies, per resource; inbound and outbound kept apart.
 
-Units are SI (metres, radians), quaternions ``[x, y, z, w]`` (DESIGN.md). Inbound numbers are
+Units are SI (metres, radians), quaternions ``[x, y, z, w]`` (docs/geometry.md). Inbound numbers are
 strict: a JSON string, boolean or null where a number belongs is refused, and so are NaN and
 ±Infinity literals (which Python's JSON parser would otherwise accept).
 """

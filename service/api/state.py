@@ -254,10 +254,10 @@ class AppState:
         return await anyio.to_thread.run_sync(work, limiter=self._heavy)
 
     async def run_search(self, work: Callable[[], Result]) -> Result:
-        """``work``, a table query's full search where its climb missed (0.2% of sizes,
-        ~1 ms, at most a few), on a worker thread: at most ``heavy_threads()`` at once, but
-        under a limiter of their own, not queued behind the heavy requests (a 10,000-item
-        batch takes a second or more), as a table query must not wait for them."""
+        """``work``, a table query's full search where its climb missed (few sizes, each a
+        short search: docs/performance.md), on a worker thread: at most ``heavy_threads()`` at
+        once, but under a limiter of their own, not queued behind the heavy requests (a
+        10,000-item batch takes far longer), as a table query must not wait for them."""
         if self._searches is None:  # made here: a limiter belongs to the running event loop
             self._searches = CapacityLimiter(self.heavy_threads())
         return await anyio.to_thread.run_sync(work, limiter=self._searches)

@@ -2,7 +2,8 @@
 
 A finished table set never changes, so its map is serialised once (by its schema,
 :class:`TableMap`) and kept, plain and gzipped, for the last few sets asked for: the viewer
-asks again on every change of hand, and a 1 mm grid takes a third of a second to read.
+asks again on every change of hand, and reading a 1 mm grid takes far longer than a request
+should.
 """
 
 from __future__ import annotations

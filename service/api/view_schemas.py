@@ -1,6 +1,6 @@
 """Bodies of the endpoints a viewer (ours at ``/viewer``, or a user's own) draws from: a hand's
 links and collision geometry placed for a joint vector, and the [height, width] map of a table
-set. SI units, quaternions ``[x, y, z, w]``, as everywhere (DESIGN.md)."""
+set. SI units, quaternions ``[x, y, z, w]``, as everywhere (docs/geometry.md)."""
 
 from __future__ import annotations
 

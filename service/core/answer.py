@@ -4,27 +4,31 @@ Shared by the HTTP service and ``python -m offline solve`` so both speak one for
 is a set of ``TypedDict``s: mypy checks that :func:`answer_from_row` builds exactly this shape,
 FastAPI documents it as the routes' ``response_model``, and tests validate answers against it
 (:data:`ANSWER`); a ``BaseModel`` would cost a validation of our own output per answer, a
-tenth of a request. Built with plain Python floats, without numpy or scipy objects (a scipy
-``Rotation`` alone is ~30 µs); tests check it against scipy and numpy.
+sizeable share of a request. Built with plain Python floats, without numpy or scipy objects (a
+scipy ``Rotation`` alone costs a sizeable share too); tests check it against scipy and numpy.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Annotated, Literal
+from typing import Annotated, Literal, cast
 
 import orjson
 from pydantic import ConfigDict, Field, TypeAdapter, with_config
 from typing_extensions import TypedDict
 
 from service.core.hand.model import Execution, HandModel
-from service.core.postures.compute import Postures, many_postures
-from service.core.solve import ik
+from service.core.hand.roles import FINGER_ROLES, N_FINGERS
+from service.core.kinematics.rotations import (
+    Matrix3,
+    matrix_from_quaternion,
+    quaternion_from_matrix,
+)
+from service.core.postures.compute import Postures, grasp_postures, many_postures
+from service.core.solve import ik, layout
 from service.core.solve.configurations import STATUS_TEXT, Configurations
 
-Matrix3 = tuple[float, float, float, float, float, float, float, float, float]  # row-major
 HEIGHT_TOL = ik.HEIGHT_TOL  # as in Configurations.valid and the compiled table path
 
 
@@ -195,12 +199,7 @@ class Pose:
     @classmethod
     def from_position_quaternion(cls, position: Sequence[float], quat: Sequence[float]) -> Pose:
         """From a position (3,) and a unit quaternion [x, y, z, w]."""
-        x, y, z, w = quat
-        rot = (
-            1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
-            2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
-            2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y),
-        )  # fmt: skip
+        rot = matrix_from_quaternion(quat)
         return cls(rot, (float(position[0]), float(position[1]), float(position[2])))
 
     def apply(self, p: Sequence[float]) -> list[float]:
@@ -231,35 +230,9 @@ class Pose:
         ]
 
 
-def quaternion_from_matrix(m: Sequence[float]) -> list[float]:
-    """[x, y, z, w] of an orthonormal row-major 3x3 ``m``; scipy's choice of sign.
-
-    The method of ``scipy.spatial.transform.Rotation.from_matrix``: the largest of the
-    diagonal and the trace picks the numerically safe formula.
-    """
-    trace = m[0] + m[4] + m[8]
-    decision = (m[0], m[4], m[8], trace)
-    choice = max(range(4), key=decision.__getitem__)
-    if choice == 3:
-        q = [m[7] - m[5], m[2] - m[6], m[3] - m[1], 1 + trace]
-    else:
-        i = choice
-        j = (i + 1) % 3
-        k = (j + 1) % 3
-        q = [0.0, 0.0, 0.0, 0.0]
-        q[i] = 1 - trace + 2 * m[4 * i]
-        q[j] = m[3 * j + i] + m[3 * i + j]
-        q[k] = m[3 * k + i] + m[3 * i + k]
-        q[3] = m[3 * k + j] - m[3 * j + k]
-    norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    if norm == 0.0:  # an unsolved row carries no rotation: report the identity
-        return [0.0, 0.0, 0.0, 1.0]
-    return [c / norm for c in q]
-
-
 def row_valid(row: Sequence[float], height: float) -> bool:
     """``Configurations.valid`` for one row: solved, within limits, the height fits."""
-    return bool(ik.is_valid(row[ik.STATUS], row[ik.INLIM], row[ik.HALLOW], height))
+    return bool(ik.is_valid(row[layout.STATUS], row[layout.INLIM], row[layout.HALLOW], height))
 
 
 def answer_from_row(
@@ -278,15 +251,15 @@ def answer_from_row(
     execution: Execution,
     physics: PhysicsSummary | None = None,
 ) -> GraspAnswer:
-    """The answer for one solver row (``ik.row_size(joints)`` floats) and its postures;
+    """The answer for one solver row (``layout.row_size(joints)`` floats) and its postures;
     positions in O, or in the world frame when ``world_from_object`` is given."""
-    rot = row[ik.WROT : ik.WROT + 9]
-    pos = list(row[ik.WPOS : ik.WPOS + 3])
+    rot = layout.WRIST_ROTATION.of(row)
+    pos = list(layout.WRIST_POSITION.of(row))
     pre_pos = postures.pregrasp_wrist_position
     direction = postures.approach
-    ref = list(row[ik.REF : ik.REF + 3])
-    tips = [list(row[ik.TIPS + 3 * f : ik.TIPS + 3 * f + 3]) for f in range(4)]
-    contacts = [list(row[ik.CONT + 3 * f : ik.CONT + 3 * f + 3]) for f in range(4)]
+    ref = list(layout.REFERENCE.of(row))
+    tips = [list(layout.TIP_CENTRES.finger(row, f)) for f in range(N_FINGERS)]
+    contacts = [list(layout.CONTACTS.finger(row, f)) for f in range(N_FINGERS)]
     frame: Literal["object", "world"] = "object"
     if world_from_object is not None:
         rot = world_from_object.rotate(rot)
@@ -297,8 +270,8 @@ def answer_from_row(
         pre_pos = world_from_object.apply(pre_pos)
         direction = world_from_object.rotate_vector(direction)
         frame = "world"
-    ta = row[ik.TANG : ik.TANG + 8]
-    status = int(row[ik.STATUS])
+    ta = layout.TIP_ANGLES.of(row)
+    status = int(row[layout.STATUS])
     orientation = quaternion_from_matrix(rot)
     return {
         "hand": hand,
@@ -336,31 +309,33 @@ def answer_from_row(
         "physics": physics,
         "virtual_joints": {
             "wrist": {
-                "theta_h4": row[ik.WANG],
-                "theta_h5": row[ik.WANG + 1],
-                "theta_h6": row[ik.WANG + 2],
+                "theta_h4": layout.WRIST_ANGLES.at(row, 0),
+                "theta_h5": layout.WRIST_ANGLES.at(row, 1),
+                "theta_h6": layout.WRIST_ANGLES.at(row, 2),
             },
-            "fingertips": {
-                "thumb": {"theta_11": ta[0], "theta_12": ta[1]},
-                "index": {"theta_11": ta[2], "theta_12": ta[3]},
-                "middle": {"theta_11": ta[4], "theta_12": ta[5]},
-                "ring": {"theta_11": ta[6], "theta_12": ta[7]},
+            "fingertips": cast(
+                Fingertips,
+                {
+                    role: {"theta_11": ta[2 * f], "theta_12": ta[2 * f + 1]}
+                    for f, role in enumerate(FINGER_ROLES)
+                },
+            ),
+        },
+        "contacts": cast(
+            Contacts,
+            {
+                role: {"point": contacts[f], "fingertip_centre": tips[f]}
+                for f, role in enumerate(FINGER_ROLES)
             },
-        },
-        "contacts": {  # FINGER_ROLES order
-            "thumb": {"point": contacts[0], "fingertip_centre": tips[0]},
-            "index": {"point": contacts[1], "fingertip_centre": tips[1]},
-            "middle": {"point": contacts[2], "fingertip_centre": tips[2]},
-            "ring": {"point": contacts[3], "fingertip_centre": tips[3]},
-        },
+        ),
         "quality": {
-            "q": row[ik.QUAL],
-            "hand": row[ik.QUAL + 1],
-            "fingertips": row[ik.QUAL + 2],
-            "height": row[ik.QUAL + 3],
+            "q": layout.QUALITY.at(row, 0),
+            "hand": layout.QUALITY.at(row, 1),
+            "fingertips": layout.QUALITY.at(row, 2),
+            "height": layout.QUALITY.at(row, 3),
         },
-        "allowed_height": row[ik.HALLOW],
-        "within_limits": row[ik.INLIM] > 0.5,
+        "allowed_height": row[layout.HALLOW],
+        "within_limits": row[layout.INLIM] > 0.5,
         "valid": row_valid(row, height),
         "status": STATUS_TEXT.get(status, f"status {status}"),
     }
@@ -396,3 +371,85 @@ def grasp_answers(
         )
         for k in range(configs.n)
     ]
+
+
+RefusalReason = Literal["outside_grid", "outside_domain", "no_region", "no_valid_configuration"]
+
+
+@dataclass(frozen=True, slots=True)
+class Refusal:
+    """Why a size gets no grasp: ``reason`` for programs, ``message`` for people, and
+    ``field`` the request field at fault (outside the grid: height or width)."""
+
+    reason: RefusalReason
+    message: str
+    field: str | None = None
+
+
+def metres(x: float) -> str:
+    """A length for a message: "0.03 m"."""
+    return f"{x:.6g} m"
+
+
+def ungraspable(h: float, w: float, why: str, reason: RefusalReason) -> Refusal:
+    """The refusal of a size, with why in words."""
+    return Refusal(
+        reason, f"an object of height {metres(h)} and width {metres(w)} cannot be grasped: {why}"
+    )
+
+
+def invalid_reason(model: HandModel, row: Sequence[float], h: float) -> str:
+    """Why a solved row is not a valid configuration, in words."""
+    status = int(row[layout.STATUS])
+    if status != ik.OK:
+        return STATUS_TEXT.get(status, f"solver status {status}")
+    joints = layout.joints(row, len(model.actuated_joint_names))
+    for name, q in zip(model.actuated_joint_names, joints, strict=True):
+        spec = model.joint(name)
+        if not spec.lower - ik.LIMIT_TOL <= q <= spec.upper + ik.LIMIT_TOL:
+            return (
+                f"joint {name} would be at {q:.4f} rad, outside its range "
+                f"[{spec.lower:.4f}, {spec.upper:.4f}]"
+            )
+    for f, role in enumerate(FINGER_ROLES):
+        for k, ((lo, hi), label) in enumerate(zip(model.tip_ranges, ("11", "12"), strict=True)):
+            a = layout.TIP_ANGLES.finger(row, f)[k]
+            if not lo - ik.LIMIT_TOL <= a <= hi + ik.LIMIT_TOL:
+                return (
+                    f"the {role}'s contact angle theta_{label} would be {a:.4f} rad, outside "
+                    f"[{lo:.4f}, {hi:.4f}]"
+                )
+    if row[layout.INLIM] <= 0.5:
+        return "a joint or fingertip contact angle lies outside its range"
+    if row[layout.HALLOW] < h - HEIGHT_TOL:
+        return f"only {metres(row[layout.HALLOW])} of free height is left inside the hand"
+    return "the configuration is not valid"
+
+
+def row_answer(
+    model: HandModel,
+    row: list[float],
+    h: float,
+    w: float,
+    *,
+    method: Literal["table", "optimal"],
+    table_version: int | None,
+    region: int | None,
+    pose: Pose | None,
+    execution: Execution | None,
+    physics: PhysicsSummary | None = None,
+    postures: Postures | None = None,
+) -> GraspAnswer | Refusal:
+    """One solved row as the answer (its postures computed unless given), or why it is not
+    a valid configuration."""
+    if not row_valid(row, h):
+        return ungraspable(h, w, invalid_reason(model, row, h), "no_valid_configuration")
+    used = model.execution if execution is None else execution
+    if postures is None:
+        postures = grasp_postures(model, row, h, w, used)
+    return answer_from_row(
+        row, h, w, hand=model.name, root_link=model.root_link,
+        joint_names=model.actuated_joint_names, method=method, table_version=table_version,
+        region=region, world_from_object=pose, postures=postures, execution=used,
+        physics=physics,
+    )  # fmt: skip

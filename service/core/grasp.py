@@ -3,31 +3,31 @@ the full search, answered as a :class:`~service.core.answer.GraspAnswer` or a ty
 :class:`Refusal` with its reason in words. Callers (the HTTP layer, the CLI) only map those.
 
 A table query is one compiled call (region, surfaces, steps ii–vii); where its row just misses
-validity, a short climb (≤ 1 ms); where that misses too (0.2% of sizes), the full search from
-the table's P_T-C (~1 ms to 5 ms). :func:`table_grasp` stops before that search when asked and
-returns a :class:`Deferred` instead, so a server can run the search off its event loop.
+validity, a short climb; where that misses too (few sizes), the full search from the table's
+P_T-C, which takes longer (each measured: docs/performance.md). :func:`table_grasp` stops
+before that search when asked and returns a :class:`Deferred` instead, so a server can run the
+search off its event loop.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 
 from service.core.answer import (
-    HEIGHT_TOL,
     GraspAnswer,
-    PhysicsSummary,
     Pose,
-    answer_from_row,
-    row_valid,
+    Refusal,
+    metres,
+    row_answer,
+    ungraspable,
 )
-from service.core.hand.model import FINGER_ROLES, Execution, HandModel
-from service.core.postures.compute import Postures, grasp_postures, many_postures
-from service.core.solve import ik
-from service.core.solve.configurations import STATUS_TEXT
+from service.core.box.grasps import Box, BoxGrasp, BoxRefusal, Support, box_grasps
+from service.core.hand.model import Execution, HandModel
+from service.core.postures.compute import Postures, many_postures
+from service.core.solve import layout
 from service.core.solve.quality import QualityParams
 from service.core.table.grasp_table import (
     GraspTable,
@@ -37,20 +37,9 @@ from service.core.table.grasp_table import (
 )
 from service.core.table.lookup import OUTSIDE_DOMAIN, OUTSIDE_GRID
 
-RefusalReason = Literal["outside_grid", "outside_domain", "no_region", "no_valid_configuration"]
 # The optimal search has no table grid to bound sizes; beyond 1 m no hand this service
 # ships reaches around an object, and the search would only spend its budget failing.
 MAX_OPTIMAL_SIZE = 1.0
-
-
-@dataclass(frozen=True, slots=True)
-class Refusal:
-    """Why a size gets no grasp: ``reason`` for programs, ``message`` for people, and
-    ``field`` the request field at fault (outside the grid: height or width)."""
-
-    reason: RefusalReason
-    message: str
-    field: str | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -66,16 +55,6 @@ class Deferred:
     execution: Execution | None = None
 
 
-def _m(x: float) -> str:
-    return f"{x:.6g} m"
-
-
-def _ungraspable(h: float, w: float, why: str, reason: RefusalReason) -> Refusal:
-    return Refusal(
-        reason, f"an object of height {_m(h)} and width {_m(w)} cannot be grasped: {why}"
-    )
-
-
 def _outside_grid(table: GraspTable, h: float, w: float) -> Refusal:
     (h0, h1, _), (w0, w1, _) = table.grid["height"], table.grid["width"]
     name, value, lo, hi = (
@@ -83,8 +62,9 @@ def _outside_grid(table: GraspTable, h: float, w: float) -> Refusal:
     )
     return Refusal(
         "outside_grid",
-        f"{name} {_m(value)} is beyond the grid of table set {table.version} "
-        f"({_m(lo)} to {_m(hi)}); method 'optimal' searches sizes up to {_m(MAX_OPTIMAL_SIZE)}",
+        f"{name} {metres(value)} is beyond the grid of table set {table.version} "
+        f"({metres(lo)} to {metres(hi)}); method 'optimal' searches sizes up to "
+        f"{metres(MAX_OPTIMAL_SIZE)}",
         name,
     )
 
@@ -92,75 +72,18 @@ def _outside_grid(table: GraspTable, h: float, w: float) -> Refusal:
 def _outside_domain(table: GraspTable, h: float, w: float) -> Refusal:
     span = table.height_span(w)
     if span is None:
-        why = f"no height is graspable near width {_m(w)} (table set {table.version})"
+        why = f"no height is graspable near width {metres(w)} (table set {table.version})"
     else:
         why = (
             f"it lies outside the feasible domain of table set {table.version} (near width "
-            f"{_m(w)} the graspable heights are {_m(span[0])} to {_m(span[1])})"
+            f"{metres(w)} the graspable heights are {metres(span[0])} to {metres(span[1])})"
         )
-    return _ungraspable(h, w, why, "outside_domain")
+    return ungraspable(h, w, why, "outside_domain")
 
 
 def _no_region(table: GraspTable, h: float, w: float) -> Refusal:
     why = f"no fitted region of table set {table.version} covers it"
-    return _ungraspable(h, w, why, "no_region")
-
-
-def invalid_reason(model: HandModel, row: Sequence[float], h: float) -> str:
-    """Why a solved row is not a valid configuration, in words."""
-    status = int(row[ik.STATUS])
-    if status != ik.OK:
-        return STATUS_TEXT.get(status, f"solver status {status}")
-    joints = row[ik.Q0 :]
-    for name, q in zip(model.actuated_joint_names, joints, strict=True):
-        spec = model.joint(name)
-        if not spec.lower - ik.LIMIT_TOL <= q <= spec.upper + ik.LIMIT_TOL:
-            return (
-                f"joint {name} would be at {q:.4f} rad, outside its range "
-                f"[{spec.lower:.4f}, {spec.upper:.4f}]"
-            )
-    for f, role in enumerate(FINGER_ROLES):
-        for k, ((lo, hi), label) in enumerate(zip(model.tip_ranges, ("11", "12"), strict=True)):
-            a = row[ik.TANG + 2 * f + k]
-            if not lo - ik.LIMIT_TOL <= a <= hi + ik.LIMIT_TOL:
-                return (
-                    f"the {role}'s contact angle theta_{label} would be {a:.4f} rad, outside "
-                    f"[{lo:.4f}, {hi:.4f}]"
-                )
-    if row[ik.INLIM] <= 0.5:
-        return "a joint or fingertip contact angle lies outside its range"
-    if row[ik.HALLOW] < h - HEIGHT_TOL:
-        return f"only {_m(row[ik.HALLOW])} of free height is left inside the hand"
-    return "the configuration is not valid"
-
-
-def row_answer(
-    model: HandModel,
-    row: list[float],
-    h: float,
-    w: float,
-    *,
-    method: Literal["table", "optimal"],
-    table_version: int | None,
-    region: int | None,
-    pose: Pose | None,
-    execution: Execution | None,
-    physics: PhysicsSummary | None = None,
-    postures: Postures | None = None,
-) -> GraspAnswer | Refusal:
-    """One solved row as the answer (its postures computed unless given), or why it is not
-    a valid configuration."""
-    if not row_valid(row, h):
-        return _ungraspable(h, w, invalid_reason(model, row, h), "no_valid_configuration")
-    used = model.execution if execution is None else execution
-    if postures is None:
-        postures = grasp_postures(model, row, h, w, used)
-    return answer_from_row(
-        row, h, w, hand=model.name, root_link=model.root_link,
-        joint_names=model.actuated_joint_names, method=method, table_version=table_version,
-        region=region, world_from_object=pose, postures=postures, execution=used,
-        physics=physics,
-    )  # fmt: skip
+    return ungraspable(h, w, why, "no_region")
 
 
 def table_grasp(
@@ -190,7 +113,7 @@ def table_grasp(
         return finish_search(deferred) if full_search else deferred
     row = found.answer.tolist()
     n = len(table.model.actuated_joint_names)
-    postures = Postures.from_rows(found.postures.tolist(), row[ik.Q0 : ik.Q0 + n])
+    postures = Postures.from_rows(found.postures.tolist(), layout.joints(row, n))
     return row_answer(
         table.model, row, h, w, method="table", table_version=table.version, region=region,
         pose=pose, execution=used, physics=table.region_physics(region, execution),
@@ -269,12 +192,12 @@ def optimal_grasp(
 ) -> GraspAnswer | Refusal:
     """One object by the full search (steps i + viii), cold and, where ``table`` covers the
     size, also from its P_T-C (the better is kept; the answer names that table set);
-    ~5 ms per search (``bench/bench_core.py``)."""
+    each search timed by ``bench/bench_core.py`` (docs/performance.md)."""
     h, w = float(height), float(width)
     for name, value in (("height", h), ("width", w)):
         if value > MAX_OPTIMAL_SIZE:
             return Refusal(
-                "outside_grid", f"{name} {_m(value)} is above {_m(MAX_OPTIMAL_SIZE)}", name
+                "outside_grid", f"{name} {metres(value)} is above {metres(MAX_OPTIMAL_SIZE)}", name
             )
     covers = table is not None and table.locate(h, w).reference is not None
     used = table if covers else None
@@ -289,12 +212,16 @@ def optimal_grasp(
 
 __all__ = [
     "MAX_OPTIMAL_SIZE",
+    "Box",
+    "BoxGrasp",
+    "BoxRefusal",
     "Deferred",
+    "GraspAnswer",
     "Refusal",
+    "Support",
+    "box_grasps",
     "finish_search",
-    "invalid_reason",
     "optimal_grasp",
-    "row_answer",
     "table_grasp",
     "table_grasps",
 ]

@@ -1,7 +1,8 @@
 """Compile, or load from numba's cache, every kernel the online path calls, before serving.
 
-Why: numba compiles a kernel at its first call. Left to the first request, that costs 100+ ms
-on a warm cache and 20-30 s on a CPU the cache was not built for, inside a request.
+Why: numba compiles a kernel at its first call. Left to the first request, that costs far more
+than an answer on a warm cache, and far more again on a CPU the cache was not built for, inside
+a request (times to ready: docs/performance.md).
 The kernels are specialised on argument types only, and every table set and every hand give
 the same types, so running the online path once on a probe table (one region, a 2 × 2 grid,
 built here without a store) prepares them for every real table set.

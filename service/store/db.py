@@ -34,7 +34,8 @@ from sqlalchemy.orm import Session, sessionmaker
 DEFAULT_DATABASE_URL = "sqlite:///./grasp.db"
 DATABASE_URL_ENV = "GRASP_DATABASE_URL"
 # A writer waits this long for another writer's transaction before giving up; a build's largest
-# transaction (40,000 samples) takes well under a second, so 30 s only trips on a real hang.
+# transaction (40,000 samples: ``bench/bench_store.py``, docs/performance.md) takes a small
+# fraction of that, so the timeout only trips on a real hang.
 SQLITE_BUSY_TIMEOUT_MS = 30_000
 
 

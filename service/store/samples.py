@@ -65,7 +65,7 @@ def insert_samples(session: Session, version: int, columns: Mapping[str, Any]) -
     ``columns`` maps names of ``SAMPLE_COLUMNS`` to numpy arrays or sequences; ``joints`` is
     ``(n, joints)``. Required: i, j, height, width, feasible, status, q, q_hand, q_fingertips,
     q_height; omitted optional columns are NULL, as are NaN/inf and None values in them.
-    One executemany: 40,000 rows take a fraction of a second on SQLite.
+    One executemany (40,000 rows on SQLite: ``bench/bench_store.py``, docs/performance.md).
     """
     unknown = set(columns) - set(SAMPLE_COLUMNS)
     if unknown:

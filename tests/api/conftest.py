@@ -1,7 +1,7 @@
 """Fixtures of the API tests: a migrated SQLite store holding the mini table set, and apps.
 
 The seeded store (a real mini build, see ``minibuild``) is built once per session and copied
-per test (a file copy, ~1 ms), so each test gets its own database. ``make_settings`` points the
+per test (a cheap file copy), so each test gets its own database. ``make_settings`` points the
 build command at the fake builder, which speaks the builder's job protocol and can hang, crash
 or ignore SIGTERM on demand.
 """

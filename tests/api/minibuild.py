@@ -2,7 +2,7 @@
 
 Heights 10–70 mm, widths 20–80 mm, every 10 mm: the Allegro hand grasps most of it, not the
 tall wide corner (so "ungraspable" inside the grid is testable), and the builder partitions it
-into several regions of both of the paper's parts; it takes about two seconds in-process.
+into several regions of both of the paper's parts; it builds quickly in-process.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ REBUILD: dict[str, Any] = {
 
 def build_params() -> BuildParams:
     grid = GridSpec(HEIGHT[0], HEIGHT[1], STEP, WIDTH[0], WIDTH[1], STEP)
-    # one MuJoCo check per region: every answer quotes its region's, in a second per build
+    # one MuJoCo check per region: every answer quotes its region's, at little cost per build
     return BuildParams(hand=HAND, grid=grid, workers=1, off_grid_samples=20, physics_samples=1)
 
 

@@ -14,7 +14,8 @@ import pytest
 from fastapi.testclient import TestClient
 from scipy.spatial.transform import Rotation
 
-from service.core.hand.model import FINGER_ROLES, load_hand
+from service.core.hand.model import load_hand
+from service.core.hand.roles import FINGER_ROLES
 from tests.core import reference
 from tests.core.urdf_fk import shipped_kinematics
 

@@ -17,7 +17,8 @@ from scipy.spatial.transform import Rotation
 from service.api.served import Lookup, ServedTable
 from service.core.answer import Pose, grasp_answers, row_valid
 from service.core.hand.canonical import arrays_for
-from service.core.hand.model import FINGER_ROLES, load_hand
+from service.core.hand.model import load_hand
+from service.core.hand.roles import FINGER_ROLES
 from service.core.solve.configurations import solve_configurations
 from service.core.table.grasp_table import GraspTable
 from tests.api import minibuild
@@ -151,7 +152,7 @@ def test_table_quality_close_to_optimal_off_grid(
     assert len(ratios) >= 12
     # The mini table's 10 mm grid leaves half of these sizes to the short refinement climb,
     # which stops at the first good valid point near the surfaces' one; the 1 mm default
-    # build does much better (bench_build.py: off-grid 5th percentile ≥ 0.98).
+    # build does much better (its off-grid Q ratios: bench/bench_build.py, docs/performance.md).
     assert np.median(ratios) >= 0.95
     assert min(ratios) >= 0.5
 
@@ -347,13 +348,13 @@ def test_every_grasp_body_goes_through_the_route(
     from service.api.routers import grasp as route_module
 
     calls: list[int] = []
-    original = route_module.parse_json_body
+    original = route_module.read_body
 
-    def counted(*args: Any) -> Any:
+    async def counted(*args: Any) -> Any:
         calls.append(1)
-        return original(*args)
+        return await original(*args)
 
-    monkeypatch.setattr(route_module, "parse_json_body", counted)
+    monkeypatch.setattr(route_module, "read_body", counted)
     rng = np.random.default_rng(3)
     heights, widths = random_sizes(4, seed=8, table=mini_table)
     bodies: list[Any] = [{"height": h, "width": w} for h, w in zip(heights, widths, strict=True)]
@@ -384,7 +385,8 @@ def test_one_call_table_path_equals_its_steps(
     ``climb_configuration`` where its row is not valid, then ``grasp_postures`` under the
     request's execution, posed in the world. Where the climb misses too (every time, with a
     one-evaluation climb), the deferred query starts from the table's own row."""
-    from service.core.grasp import Deferred, row_answer, table_grasp
+    from service.core.answer import row_answer
+    from service.core.grasp import Deferred, table_grasp
     from service.core.hand.model import Execution
     from service.core.postures.compute import grasp_postures
     from service.core.search.optimal import SearchParams

@@ -10,7 +10,8 @@ import pytest
 from fastapi.testclient import TestClient
 
 from service.core.hand.mapping import hand_from_files
-from service.core.hand.model import FINGER_ROLES, available_hands, load_hand
+from service.core.hand.model import available_hands, load_hand
+from service.core.hand.roles import FINGER_ROLES
 from service.logs import JsonFormatter
 from service.settings import Settings
 from service.store.hands import shipped_hand_files

@@ -1,7 +1,7 @@
 """Schemathesis against the app's own OpenAPI: no 5xx, every response within its schema.
 
-Positive and negative examples for every operation, a bounded number each so the module runs
-in well under a minute. Admin operations are called without a token (401, documented);
+Positive and negative examples for every operation, a bounded number each so the module stays
+quick. Admin operations are called without a token (401, documented);
 ``positive_data_acceptance`` is off because schema-valid sizes may still be beyond the table's
 grid or ungraspable, which the API answers with a documented 422; batches answer invalid items
 one by one inside a 200, so their negative examples are not expected to be refused whole.

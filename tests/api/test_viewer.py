@@ -16,7 +16,8 @@ from fastapi.testclient import TestClient
 from scipy.spatial.transform import Rotation
 
 from service.api.viewer import VIEWER_DIR
-from service.core.hand.model import FINGER_ROLES, load_hand
+from service.core.hand.model import load_hand
+from service.core.hand.roles import FINGER_ROLES
 from tests.api.conftest import make_settings, sqlite_url
 from tests.core import reference
 from tests.core.urdf_fk import shipped_kinematics

@@ -48,7 +48,8 @@ STOP_GRACE_S = 20  # `stop -t`: SIGTERM, then SIGKILL after this many seconds
 CLEAN_EXIT_CODES = {0, 143}
 FIRST_READY_TIMEOUT_S = float(os.environ.get("GRASP_CONTAINER_READY_TIMEOUT", "900"))
 # A second start only loads the active set (no build), but on "another CPU" (see below) it
-# compiles the request path's kernels first: ~30 s, more on a loaded machine.
+# compiles the request path's kernels first: far longer than loading them, more on a loaded
+# machine.
 READY_AGAIN_TIMEOUT_S = 600.0
 # NUMBA_CPU_NAME=generic gives numba another CPU than the one the image's kernel cache was
 # built for, as a container moved to another host meets it: every kernel is compiled again.

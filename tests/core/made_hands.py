@@ -13,7 +13,6 @@ from dataclasses import replace
 import numpy as np
 
 from service.core.hand.model import (
-    REST_ROLE,
     FingerSpec,
     HandModel,
     JointSpec,
@@ -21,6 +20,7 @@ from service.core.hand.model import (
     check_hand_model,
     load_hand,
 )
+from service.core.hand.roles import REST_ROLE
 
 
 def _vec(v: np.ndarray | Vec3) -> Vec3:

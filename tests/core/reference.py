@@ -3,7 +3,7 @@
 Link poses come from :mod:`tests.core.urdf_fk` (yourdfpy), never from the project's kinematics.
 From the hand model only the declarations a URDF cannot make are taken: the finger roles, which
 link carries each fingertip sphere and where, and the joints the solver holds at rest.
-Frames: object frame O (DESIGN.md); a configuration's wrist pose (R, t) maps the URDF root
+Frames: object frame O (docs/geometry.md); a configuration's wrist pose (R, t) maps the URDF root
 link's frame into O, p_O = R p_root + t.
 """
 
@@ -15,7 +15,8 @@ import numpy as np
 from scipy.optimize import linprog
 from scipy.spatial.transform import Rotation
 
-from service.core.hand.model import FINGER_ROLES, HandModel
+from service.core.hand.model import HandModel
+from service.core.hand.roles import FINGER_ROLES
 from tests.core.urdf_fk import UrdfBox, UrdfKinematics
 
 

@@ -10,15 +10,10 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from service.core.hand.canonical import arrays_for, hand_arrays, link_names
-from service.core.hand.model import (
-    FINGER_ROLES,
-    HandModel,
-    available_hands,
-    load_hand,
-    shipped_file,
-)
+from service.core.hand.model import HandModel, available_hands, load_hand, shipped_file
+from service.core.hand.roles import FINGER_ROLES
 from service.core.hand.urdf import urdf_from_hand
-from service.core.kinematics.kernels import link_poses_batch
+from service.core.kinematics.tree import link_poses_of
 from tests.core import reference
 from tests.core.hands import Hand, hand_under_test
 from tests.core.urdf_fk import load_urdf_text, shipped_urdf_name
@@ -87,13 +82,14 @@ def test_shipped_model_is_its_urdf(shipped: Hand) -> None:
 
 def test_compiled_fk_matches_the_urdf(hand: Hand) -> None:
     q = _random_q(hand, 12, seed=2, beyond=0.3)
-    poses = link_poses_batch(q, hand.arrays)
+    rot, pos = link_poses_of(hand.arrays.kin, q)
     names = link_names(hand.model)
     assert sorted(names) == sorted(hand.fk.links)
     for s in range(q.shape[0]):
         ref = hand.fk.poses(reference.joint_cfg(hand.model.actuated_joint_names, q[s]))
         for k, link in enumerate(names):
-            np.testing.assert_allclose(poses[s, k], ref[link], atol=1e-12, err_msg=link)
+            np.testing.assert_allclose(rot[s, k], ref[link][:3, :3], atol=1e-12, err_msg=link)
+            np.testing.assert_allclose(pos[s, k], ref[link][:3, 3], atol=1e-12, err_msg=link)
 
 
 def test_urdf_export_reloads_to_the_same_link_poses(hand: Hand) -> None:

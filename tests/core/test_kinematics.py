@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from service.core.hand.model import FINGER_ROLES, HandModel
+from service.core.hand.model import HandModel
+from service.core.hand.roles import FINGER_ROLES
 from service.core.kinematics.tree import (
     HandKinematics,
     collision_geometry,
     forward_kinematics,
-    forward_kinematics_batch,
     in_frame,
     kinematics_for,
     lowest_above,
@@ -62,7 +62,7 @@ def test_link_poses_match_the_urdf(hand: Hand) -> None:
 
 def test_batch_is_the_single_form_per_row(hand: Hand) -> None:
     q = _random_joints(hand, SAMPLES, seed=1)
-    rot, pos = forward_kinematics_batch(hand.model, q)
+    rot, pos = forward_kinematics(hand.model, q)
     assert rot.shape == (SAMPLES, len(kinematics_for(hand.model).links), 3, 3)
     for s in range(SAMPLES):
         one_rot, one_pos = forward_kinematics(hand.model, q[s])

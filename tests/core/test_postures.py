@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from service.core.hand.model import FINGER_ROLES, Execution, HandModel
+from service.core.hand.model import Execution, HandModel
+from service.core.hand.roles import FINGER_ROLES
 from service.core.postures.compute import (
     APPROACH,
     PostureBatch,
@@ -19,7 +20,7 @@ from service.core.postures.compute import (
     many_postures,
 )
 from service.core.search.optimal import optimal_configurations
-from service.core.solve import ik
+from service.core.solve import ik, layout
 from service.core.solve.configurations import Configurations
 from tests.core import reference
 from tests.core.hands import Hand
@@ -306,7 +307,7 @@ def test_openings_a_collision_bounds(case: Case) -> None:
     for k in case.sizes():
         row = case.configs.rows[k]
         for extra in (0.005, 0.01, 0.02, 0.04):
-            h = float(row[ik.HALLOW]) + extra
+            h = float(row[layout.HALLOW]) + extra
             p = grasp_postures(case.model, row, h, case.configs.widths[k], case.execution)
             poses = _poses(case.hand, np.array(p.pregrasp))
             gaps = _gaps(case, k, _tips(case, k, poses))
@@ -470,7 +471,7 @@ def test_executions_per_row_and_unsolved_rows(case: Case) -> None:
     batch = many_postures(case.model, rows, h, w, [case.execution, other])
     assert batch[0] == case.postures[0]
     assert batch[1] == grasp_postures(case.model, rows[1], h[1], w[1], other)
-    rows[1, ik.STATUS] = ik.THUMB_UNREACHABLE
+    rows[1, layout.STATUS] = ik.THUMB_UNREACHABLE
     batch = many_postures(case.model, rows, h, w, case.execution)
     assert batch[0] == case.postures[0]
     assert np.isnan(batch.rows[1]).all()

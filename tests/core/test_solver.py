@@ -16,7 +16,7 @@ from scipy.spatial.transform import Rotation
 from service.core.answer import Pose
 from service.core.grasp import Refusal, optimal_grasp
 from service.core.hand.canonical import PARALLEL_TOL, hand_arrays
-from service.core.hand.model import FINGER_ROLES, REST_ROLE
+from service.core.hand.roles import FINGER_ROLES, REST_ROLE
 from service.core.hand.urdf import urdf_from_hand
 from service.core.search.optimal import (
     SearchParams,
@@ -24,7 +24,7 @@ from service.core.search.optimal import (
     initial_references,
     optimal_configurations,
 )
-from service.core.solve import ik
+from service.core.solve import ik, layout
 from service.core.solve.configurations import Configurations, solve_configurations
 from service.core.solve.quality import QualityParams, height_quality, joint_quality, tip_quality
 from tests.core import reference
@@ -288,11 +288,11 @@ def test_unreachable_targets_score_zero(hand: Hand) -> None:
     far = solve_configurations(
         hand.arrays, [0.03, 0.03], [0.05, -1.0], [[0.0, 0.0, 1.0], [0, 0, 0.1]]
     )
-    assert far.status[0] == ik.MIDDLE_UNREACHABLE
+    assert far.status[0] == ik.OPPOSED_UNREACHABLE
     assert far.status[1] == ik.BAD_INPUT
     np.testing.assert_array_equal(far.q, 0.0)
     assert not far.valid.any()
-    assert far.rows.shape == (2, ik.row_size(len(hand.model.actuated_joint_names)))
+    assert far.rows.shape == (2, layout.row_size(len(hand.model.actuated_joint_names)))
 
 
 def test_batch_equals_one_at_a_time(solved: Solved) -> None:

@@ -18,7 +18,7 @@ from service.core.solve.configurations import solve_configurations
 from service.core.table.grasp_table import GraspTable
 from service.store import db, repository
 
-# 6 mm over the Allegro's graspable corner: a few hundred samples, a few seconds.
+# 6 mm over the Allegro's graspable corner: a few hundred samples, a quick build.
 GRID = GridSpec(0.004, 0.100, 0.006, 0.016, 0.118, 0.006)
 
 

@@ -27,7 +27,7 @@ from service.store.models import BuildJob, JobState, TableSet
 from tests.api.conftest import wait_for
 
 HAND = "allegro_right"
-# 3 × 3 samples: a build's whole life in about a second once the kernels are loaded.
+# 3 × 3 samples: a build's whole life, quick once the kernels are loaded.
 TINY = BuildParams(
     grid=GridSpec(0.02, 0.04, 0.01, 0.04, 0.06, 0.01),
     workers=1,
@@ -244,8 +244,8 @@ def test_pool_workers_do_not_inherit_the_builds_signal_handlers() -> None:
 
 @pytest.fixture
 def builder(url: str) -> Iterator[subprocess.Popen[str]]:
-    """``python -m offline build`` on the paper's 1 mm grid, two workers (a sweep of seconds);
-    whatever a failing test leaves of it is killed."""
+    """``python -m offline build`` on the paper's 1 mm grid, two workers (a sweep long enough
+    to act on mid-way); whatever a failing test leaves of it is killed."""
     env = {**os.environ, "GRASP_DATABASE_URL": url, "GRASP_LOG_FORMAT": "json"}
     proc = subprocess.Popen(
         [sys.executable, "-m", "offline", "build", "--workers", "2"],

@@ -21,7 +21,7 @@ from offline.progress import ProgressLog
 from tests.api.conftest import wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
-# 3 × 3 samples, as TINY in test_lifecycle: about two seconds with the kernels cached.
+# 3 × 3 samples, as TINY in test_lifecycle: quick with the kernels cached.
 TINY = [
     "--resolution", "0.01", "--height-min", "0.02", "--height-max", "0.04",
     "--width-min", "0.04", "--width-max", "0.06", "--workers", "1", "--off-grid-samples", "5",
@@ -82,7 +82,7 @@ def test_a_refused_build_logs_one_line_without_a_traceback(tmp_path: Path) -> No
 
 @pytest.fixture
 def slow_builder(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[subprocess.Popen[str]]:
-    """The default 1 mm grid on one worker: it sweeps for minutes, long enough to cancel."""
+    """The default 1 mm grid on one worker: it sweeps long enough to cancel."""
     env = _env(tmp_path, GRASP_LOG_FORMAT=request.param)
     proc = subprocess.Popen(
         [sys.executable, "-m", "offline", "build", "--workers", "1"], cwd=ROOT, env=env,

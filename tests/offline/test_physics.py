@@ -27,9 +27,10 @@ from offline.physics import (
     render_grasp,
 )
 from service.core.grasp import Refusal, optimal_grasp
-from service.core.hand.canonical import arrays_for_model, link_names
-from service.core.hand.model import FINGER_ROLES, HandModel, load_hand
-from service.core.kinematics.kernels import link_poses_batch
+from service.core.hand.canonical import link_names
+from service.core.hand.model import HandModel, load_hand
+from service.core.hand.roles import FINGER_ROLES
+from service.core.kinematics.tree import forward_kinematics
 from service.core.solve.quality import QualityParams
 from tests.core.hands import ALL_HANDS, SHIPPED, hand_under_test
 
@@ -77,13 +78,13 @@ def test_link_poses_match_service_and_yourdfpy(name: str) -> None:
     q = random_posture(model, seed=3)
     m, d = compiled_hand(model, q)
     names = model.actuated_joint_names
-    service = link_poses_batch(np.array([[q[n] for n in names]]), arrays_for_model(model))[0]
+    rot, pos = forward_kinematics(model, [q[n] for n in names])
     urdf = hand.fk.poses(q)
     root = np.linalg.inv(urdf[model.root_link])
     for k, link in enumerate(link_names(model)):
         body = m.body(link).id
-        np.testing.assert_allclose(d.xpos[body], service[k][:3, 3], atol=1e-12)
-        np.testing.assert_allclose(d.xmat[body].reshape(3, 3), service[k][:3, :3], atol=1e-12)
+        np.testing.assert_allclose(d.xpos[body], pos[k], atol=1e-12)
+        np.testing.assert_allclose(d.xmat[body].reshape(3, 3), rot[k], atol=1e-12)
         pose = root @ urdf[link]
         np.testing.assert_allclose(d.xpos[body], pose[:3, 3], atol=1e-9)
         np.testing.assert_allclose(d.xmat[body].reshape(3, 3), pose[:3, :3], atol=1e-9)

@@ -3,17 +3,19 @@ full answer in the caller's world frame (:mod:`service.core.box.grasps`)."""
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from fastapi import APIRouter, Request
+from starlette.responses import Response
 
+from service.api.body import json_response, read_body
+from service.api.deps import StateDep
 from service.api.errors import ApiError, error_responses
+from service.api.examples import request_body
 from service.api.query import execution_over, served_table
 from service.api.schemas import BoxGraspRequest, BoxGraspResponse
-from service.api.state import AppState
 from service.core.answer import Pose
-from service.core.box.grasps import FRAMES, Box, BoxRefusal, Support, box_grasps
+from service.core.box.grasps import FRAMES, Box, BoxGrasp, BoxRefusal, Support, box_grasps
+from service.core.table.grasp_table import GraspTable
 
 router = APIRouter(tags=["grasp"])
 
@@ -23,9 +25,10 @@ router = APIRouter(tags=["grasp"])
     response_model=BoxGraspResponse,
     responses=error_responses(400, 422, 503),
     summary="Ranked grasps of an oriented box, in the world frame",
+    openapi_extra=request_body(BoxGraspRequest),
 )
-async def grasp_box(body: BoxGraspRequest, request: Request) -> dict[str, Any]:
-    state: AppState = request.app.state.grasp
+async def grasp_box(request: Request, state: StateDep) -> Response:
+    body = await read_body(request, BoxGraspRequest)
     table = served_table(state, body.hand).table
     pose = Pose.from_position_quaternion(body.box.pose.position, body.box.pose.orientation)
     box = Box(np.array(body.box.size), np.array(pose.rot).reshape(3, 3), np.array(pose.pos))
@@ -49,6 +52,11 @@ async def grasp_box(body: BoxGraspRequest, request: Request) -> dict[str, Any]:
     )
     if isinstance(result, BoxRefusal):
         raise ApiError(422, "ungraspable", result.message)
+    return json_response(_ranked(table, result))
+
+
+def _ranked(table: GraspTable, result: list[BoxGrasp]) -> BoxGraspResponse:
+    """The answer, in the schema's field order (as FastAPI's ``response_model`` wrote it)."""
     return {
         "hand": table.hand,
         "table_version": table.version,

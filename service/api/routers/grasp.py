@@ -5,9 +5,10 @@ FastAPI's own body handling (``json.loads``, then validation of the Python objec
 about as much as a whole table query. OpenAPI documents the same models (``openapi_extra``).
 A table query (one compiled call, with the short climb where its row just misses validity:
 ``bench/bench_table_query.py``) is answered on the event loop; the full search where the climb
-is not enough (~1 ms) runs on a worker thread of the shared pool (:meth:`AppState.run_search`),
-an optimal search and every batch on the heavy requests' threads (:meth:`AppState.run_heavy`);
-their kernels release the GIL. A batch answer is written piece by piece.
+is not enough (longer: docs/performance.md) runs on a worker thread of the shared pool
+(:meth:`AppState.run_search`), an optimal search and every batch on the heavy requests'
+threads (:meth:`AppState.run_heavy`); their kernels release the GIL. A batch answer is written
+piece by piece.
 """
 
 from __future__ import annotations
@@ -20,7 +21,8 @@ from fastapi import APIRouter, Request
 from starlette.responses import Response, StreamingResponse
 
 from service.api.batch import answer_batch
-from service.api.body import parse_json_body
+from service.api.body import json_response, read_body
+from service.api.deps import StateDep
 from service.api.errors import error_responses
 from service.api.examples import request_body
 from service.api.metrics import QUERY_METHOD
@@ -33,16 +35,10 @@ from service.api.query import (
     table_query,
 )
 from service.api.schemas import GraspAnswer, GraspBatchRequest, GraspBatchResponse, GraspRequest
-from service.api.state import AppState
-from service.core.answer import answer_json
 from service.core.grasp import Deferred
 from service.core.solve.quality import QualityParams
 
 router = APIRouter(tags=["grasp"])
-
-
-def _json(payload: bytes) -> Response:
-    return Response(payload, media_type="application/json")
 
 
 def _pieces(chunks: list[bytes]) -> Response:
@@ -67,9 +63,8 @@ def _pieces(chunks: list[bytes]) -> Response:
     summary="Grasp configuration for one object",
     openapi_extra=request_body(GraspRequest),
 )
-async def grasp(request: Request) -> Response:
-    state: AppState = request.app.state.grasp
-    body = parse_json_body(GraspRequest, await request.body(), request.headers.get("content-type"))
+async def grasp(request: Request, state: StateDep) -> Response:
+    body = await read_body(request, GraspRequest)
     request.scope[QUERY_METHOD] = body.method
     if body.method == "optimal":
         state.require_kernels()
@@ -87,7 +82,7 @@ async def grasp(request: Request) -> Response:
             answer = await state.run_search(lambda: searched(result))
         else:
             answer = result
-    return _json(answer_json(answer))
+    return json_response(answer)
 
 
 @router.post(
@@ -97,8 +92,7 @@ async def grasp(request: Request) -> Response:
     summary="Grasp configurations for many objects, one result or error per item",
     openapi_extra=request_body(GraspBatchRequest),
 )
-async def grasp_many(request: Request) -> Response:
-    state: AppState = request.app.state.grasp
+async def grasp_many(request: Request, state: StateDep) -> Response:
     body = await request.body()
     content_type = request.headers.get("content-type")
     settings = state.settings

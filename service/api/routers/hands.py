@@ -13,7 +13,8 @@ from service.api.placement import place_hand
 from service.api.schemas import HandDetail, HandSummary
 from service.api.served import KnownHand
 from service.api.view_schemas import ForwardKinematicsRequest, ForwardKinematicsResponse
-from service.core.hand.model import FINGER_ROLES, HandModel
+from service.core.hand.model import HandModel
+from service.core.hand.roles import FINGER_ROLES
 from service.store import repository
 
 router = APIRouter(prefix="/hands", tags=["hands"])

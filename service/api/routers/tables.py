@@ -7,7 +7,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Path, Query, Request
 from starlette.responses import Response
 
-from service.api.deps import SessionDep
+from service.api.deps import SessionDep, StateDep
 from service.api.errors import ApiError, error_responses
 from service.api.schemas import RegionOut, SamplePage, TableSetDetail, TableSetSummary
 from service.api.table_map import map_response
@@ -120,11 +120,11 @@ def _sample(s: Sample) -> dict[str, Any]:
 def get_samples(
     version: Version,
     session: SessionDep,
-    request: Request,
+    state: StateDep,
     offset: Annotated[int, Query(ge=0, le=MAX_INT)] = 0,
     limit: Annotated[int, Query(ge=1, le=MAX_INT, description="capped by the server")] = 100,
 ) -> dict[str, Any]:
-    cap = request.app.state.grasp.settings.samples_page_limit
+    cap = state.settings.samples_page_limit
     if limit > cap:
         raise ApiError(422, "invalid_value", f"limit must be at most {cap}, got {limit}", "limit")
     table_set = repository.get_table_set(session, version)

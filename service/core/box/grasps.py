@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from service.core.answer import GraspAnswer, Pose
+from service.core.answer import GraspAnswer, Pose, Refusal, invalid_reason, row_answer
 from service.core.box.search import (
     AXES,
     FOUND,
@@ -47,10 +47,9 @@ from service.core.box.search import (
     TOO_THIN,
     box_search,
 )
-from service.core.grasp import Refusal, invalid_reason, row_answer
 from service.core.hand.model import Execution
 from service.core.postures.compute import Postures, execution_values
-from service.core.solve import ik
+from service.core.solve import layout
 from service.core.table.grasp_table import GraspTable
 from service.core.table.lookup import OUTSIDE_GRID
 
@@ -146,7 +145,7 @@ def box_grasps(
             model, row, float(h[k]), float(w[k]), method="table", table_version=table.version,
             region=region, pose=Pose(tuple(rot), tuple(pos)),  # type: ignore[arg-type]
             execution=used, physics=table.region_physics(region, used),
-            postures=Postures.from_rows(posture, row[ik.Q0 : ik.Q0 + n]),
+            postures=Postures.from_rows(posture, layout.joints(row, n)),
         )  # fmt: skip
         assert not isinstance(answer, Refusal)  # the row is valid
         out.append(
@@ -201,9 +200,9 @@ def _shortfall(
     table: GraspTable, box: Box, rows: np.ndarray, h: np.ndarray, w: np.ndarray, codes: Any
 ) -> str:
     """Why the best-placed candidate fails: the one whose size is in the grid, highest Q."""
-    solved = [k for k in range(h.size) if np.isfinite(rows[k, ik.STATUS])]
+    solved = [k for k in range(h.size) if np.isfinite(rows[k, layout.STATUS])]
     if solved:
-        k = max(solved, key=lambda k: (rows[k, ik.QUAL], h[k]))
+        k = max(solved, key=lambda k: (rows[k, layout.QUAL], h[k]))
         why = invalid_reason(table.model, rows[k].tolist(), float(h[k]))
     else:
         k = 0

@@ -2,10 +2,10 @@
 rows, the fingertips-on-faces test, the ranking, the support-plane check and the postures of
 the chosen candidates. :mod:`service.core.box.grasps` states the method; this is its arithmetic.
 
-Why one call: the same search as six compiled calls with NumPy glue between them took 7.2-7.8
-times one table answer (11.3-12.2 with a support plane), mostly Python and array hand-overs;
-in one call it takes 4.0-4.7 times (``bench/bench_box.py``). The table's arrays come packed as
-for one table answer (:mod:`service.core.table.path`).
+Why one call: the same search as six compiled calls with NumPy glue between them cost far more,
+more again with a support plane, mostly in Python and array hand-overs; in one call it costs
+much less (``bench/bench_box.py`` times it against one table answer: docs/performance.md).
+The table's arrays come packed as for one table answer (:mod:`service.core.table.path`).
 """
 
 from __future__ import annotations
@@ -16,9 +16,11 @@ import numpy as np
 from numba import njit
 
 from service.core.hand.canonical import FloatArray
+from service.core.hand.roles import N_FINGERS
 from service.core.kinematics.tree import link_poses, lowest_along
 from service.core.postures.compute import P_PREGRASP, P_WRIST, postures_one
-from service.core.solve.ik import CONT, HALLOW, INLIM, Q0, QUAL, STATUS, WPOS, WROT, is_valid
+from service.core.solve.ik import is_valid
+from service.core.solve.layout import CONT, HALLOW, INLIM, Q0, QUAL, STATUS, WPOS, WROT
 from service.core.table.lookup import table_solve_one
 
 AXES = "xyz"
@@ -303,7 +305,7 @@ def _solve_sizes(
         any_valid = True
         half = 0.5 * size[PAIR_ALONG[k // DEPTHS]] + 1e-12
         on_faces[k] = True
-        for f in range(4):
+        for f in range(N_FINGERS):
             if not abs(r[CONT + 3 * f + 1]) <= half:
                 on_faces[k] = False
     return any_valid, on_faces

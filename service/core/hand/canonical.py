@@ -23,185 +23,59 @@ from functools import lru_cache
 from typing import Any, NamedTuple
 
 import numpy as np
-from numpy.typing import NDArray
-from scipy.spatial.transform import Rotation
 
+from service.core.hand.arrays import (
+    C_SCAN,
+    C_SIZE,
+    C_STEP_I,
+    C_THUMB_AXIS,
+    C_THUMB_POS,
+    C_THUMB_ROT,
+    C_TIP_RANGES,
+    C_TURN_AXIS,
+    C_TURN_POS,
+    C_TURN_ROT,
+    C_WRIST_BASE,
+    F_CENTRE,
+    F_FRAME,
+    F_ORIGIN,
+    F_SIGN,
+    F_SIZE,
+    F_TIP_CENTRE,
+    F_TIP_FRAME,
+    F_TIP_RADIUS,
+    F_VEC,
+    F_Y0,
+    I_COUNT,
+    I_Q,
+    I_SIZE,
+    I_TIP,
+    MAX_FLEX,
+    FloatArray,
+    HandArrays,
+    IntArray,  # noqa: F401 (re-exported: service.core.solve.ik imports it from here)
+)
 from service.core.hand.model import (
-    FINGER_ROLES,
     FingerSpec,
     HandModel,
     JointSpec,
     derived,
+    joint_order,
+    link_names,
     load_hand,
 )
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
+from service.core.hand.roles import FINGER_ROLES, N_FINGERS, OPPOSED, THUMB
+from service.core.kinematics.rotations import axis_angle_matrix, rpy_matrix
+from service.core.kinematics.tree import kinematics_for, link_poses_of
 
 # Solutions slightly outside the joint ranges are kept (they score low but let the search
 # climb back into range), so tables and scans extend this far past the limits.
 RANGE_MARGIN = 0.35
 TABLE_SIZE = 1024  # equal-flexion table samples: interpolation error ~1e-6 rad before Newton
 THUMB_SCAN = 24  # thumb flexion scan cells: roots closer than ~0.1 rad would merge
-MAX_FLEX = 4  # flexion joints per finger the kernels hold
 # rad: flexion axes closer than this to parallel count as parallel. LEAP's URDF rounds π/2 to
 # 1.57079, which leaves its axes 9 µrad apart (fingertips within 0.6 µm of their targets).
 PARALLEL_TOL = 1e-5
-
-
-# Columns of HandArrays.fingers (one row per finger, FINGER_ROLES order) ...
-F_TIP_CENTRE = 0  # sphere centre in the tip link, 3
-F_TIP_RADIUS = 3
-F_TIP_FRAME = 4  # pad normal, side, tip axis as the columns of a row-major 3x3, in the tip link
-F_SIGN = 13  # URDF angle = sign · canonical flexion angle, per flexion joint (K)
-F_VEC = F_SIGN + MAX_FLEX  # link k's (x, z) in the canonical frame at zero flexion (K × 2)
-F_Y0 = F_VEC + 2 * MAX_FLEX  # the tip centre's canonical y (off the flexion plane)
-F_ORIGIN = F_Y0 + 1  # first flexion joint; root frame (thumb: its rotation joint's frame), 3
-F_FRAME = F_ORIGIN + 3  # canonical axes as the columns of a row-major 3x3, same frame
-F_CENTRE = F_FRAME + 9  # point the equal-flexion distance is measured from, canonical, 3
-F_SIZE = F_CENTRE + 3
-# ... of HandArrays.finger_index ...
-I_TIP = 0  # link index of the fingertip
-I_COUNT = 1  # flexion joints of the finger
-I_Q = 2  # their joint-vector indices (K), -1 past the count
-I_SIZE = I_Q + MAX_FLEX
-# ... and of HandArrays.constants (row-major 3x3 matrices).
-C_THUMB_ROT = 0  # reference joint origin rotation in the root link
-C_THUMB_POS = 9  # the reference point P_T-C in the root link
-C_THUMB_AXIS = 12  # reference joint axis in its child frame
-C_TURN_ROT = 15  # the thumb's rotation joint origin in the reference child frame
-C_TURN_POS = 24
-C_TURN_AXIS = 27  # rotation joint axis in its child frame
-C_SCAN = 30  # flexion interval scanned for thumb solutions, 2
-C_STEP_I = 32  # D_TC-MS min/max, D_TC-TS min/max, D_TS-MS max (step i), 5
-C_WRIST_BASE = 37  # R0: the root link's axes in O at Θ_H-4 = Θ_H-5 = 0
-C_TIP_RANGES = 46  # Θ_F-11 lo, hi, Θ_F-12 lo, hi
-C_SIZE = 50
-
-
-class HandArrays(NamedTuple):
-    """Numeric view of a hand for the kernels (root-link-frame geometry, SI units).
-
-    Finger rows are in :data:`FINGER_ROLES` order (thumb, index, middle, ring); n is the
-    number of actuated joints, K = :data:`MAX_FLEX`. The per-finger and thumb constants are
-    packed into three arrays (columns ``F_*``, ``I_*``, ``C_*``): numba passes this tuple to
-    every kernel call as one argument per array field, and with a field per constant those
-    copies cost a third of a configuration's solve. The properties below unpack them for
-    Python.
-    """
-
-    link_parent: IntArray  # (L,) parent link index, -1 for the root
-    link_rot: FloatArray  # (L, 3, 3) joint origin rotation in the parent link
-    link_pos: FloatArray  # (L, 3) joint origin position in the parent link
-    link_axis: FloatArray  # (L, 3) joint axis in the child frame
-    link_q: IntArray  # (L,) index into the joint vector, -1 if fixed
-    box_link: IntArray  # (B,) link of each collision box
-    box_rot: FloatArray  # (B, 3, 3)
-    box_pos: FloatArray  # (B, 3)
-    box_half: FloatArray  # (B, 3) half edge lengths
-    limits: FloatArray  # (n, 2) joint ranges
-    scored: FloatArray  # (n,) 1 for the joints of the four grasping fingers (in Q_hand)
-    solved: FloatArray  # (n,) 1 for the joints the solver sets (tested against their ranges)
-    rest: FloatArray  # (n,) rest angles: where every joint the solver does not set stays
-    fingers: FloatArray  # (4, F_SIZE) per-finger geometry, columns F_*
-    finger_index: IntArray  # (4, I_SIZE) per-finger indices, columns I_*
-    flex_table_d: FloatArray  # (4, TABLE_SIZE) equal-flexion distance, increasing
-    flex_table_phi: FloatArray  # (4, TABLE_SIZE) matching flexion angle
-    thumb_q: IntArray  # (2,) joint-vector index of the reference and the rotation joint
-    constants: FloatArray  # (C_SIZE,) thumb, step (i), wrist base and fingertip ranges, C_*
-
-    @property
-    def tip_link(self) -> IntArray:  # (4,)
-        return self.finger_index[:, I_TIP]
-
-    @property
-    def tip_centre(self) -> FloatArray:  # (4, 3)
-        return self.fingers[:, F_TIP_CENTRE : F_TIP_CENTRE + 3]
-
-    @property
-    def tip_radius(self) -> FloatArray:  # (4,)
-        return self.fingers[:, F_TIP_RADIUS]
-
-    @property
-    def tip_frame(self) -> FloatArray:  # (4, 3, 3) columns: pad normal, side, tip axis
-        return self.fingers[:, F_TIP_FRAME : F_TIP_FRAME + 9].reshape(4, 3, 3)
-
-    @property
-    def tip_ranges(self) -> FloatArray:  # (2, 2)
-        return self.constants[C_TIP_RANGES : C_TIP_RANGES + 4].reshape(2, 2)
-
-    @property
-    def flex_count(self) -> IntArray:  # (4,)
-        return self.finger_index[:, I_COUNT]
-
-    @property
-    def flex_q(self) -> IntArray:  # (4, K)
-        return self.finger_index[:, I_Q : I_Q + MAX_FLEX]
-
-    @property
-    def flex_sign(self) -> FloatArray:  # (4, K)
-        return self.fingers[:, F_SIGN : F_SIGN + MAX_FLEX]
-
-    @property
-    def flex_vec(self) -> FloatArray:  # (4, K, 2)
-        return self.fingers[:, F_VEC : F_VEC + 2 * MAX_FLEX].reshape(4, MAX_FLEX, 2)
-
-    @property
-    def flex_y0(self) -> FloatArray:  # (4,)
-        return self.fingers[:, F_Y0]
-
-    @property
-    def flex_origin(self) -> FloatArray:  # (4, 3)
-        return self.fingers[:, F_ORIGIN : F_ORIGIN + 3]
-
-    @property
-    def flex_frame(self) -> FloatArray:  # (4, 3, 3) canonical axes as columns
-        return self.fingers[:, F_FRAME : F_FRAME + 9].reshape(4, 3, 3)
-
-    @property
-    def flex_centre(self) -> FloatArray:  # (4, 3)
-        return self.fingers[:, F_CENTRE : F_CENTRE + 3]
-
-    @property
-    def thumb_rot(self) -> FloatArray:  # (3, 3)
-        return self.constants[C_THUMB_ROT : C_THUMB_ROT + 9].reshape(3, 3)
-
-    @property
-    def thumb_pos(self) -> FloatArray:  # (3,)
-        return self.constants[C_THUMB_POS : C_THUMB_POS + 3]
-
-    @property
-    def thumb_axis(self) -> FloatArray:  # (3,)
-        return self.constants[C_THUMB_AXIS : C_THUMB_AXIS + 3]
-
-    @property
-    def thumb_turn_rot(self) -> FloatArray:  # (3, 3)
-        return self.constants[C_TURN_ROT : C_TURN_ROT + 9].reshape(3, 3)
-
-    @property
-    def thumb_turn_pos(self) -> FloatArray:  # (3,)
-        return self.constants[C_TURN_POS : C_TURN_POS + 3]
-
-    @property
-    def thumb_turn_axis(self) -> FloatArray:  # (3,)
-        return self.constants[C_TURN_AXIS : C_TURN_AXIS + 3]
-
-    @property
-    def thumb_scan(self) -> FloatArray:  # (2,)
-        return self.constants[C_SCAN : C_SCAN + 2]
-
-    @property
-    def step_i(self) -> FloatArray:  # (5,)
-        return self.constants[C_STEP_I : C_STEP_I + 5]
-
-    @property
-    def wrist_base(self) -> FloatArray:  # (3, 3)
-        return self.constants[C_WRIST_BASE : C_WRIST_BASE + 9].reshape(3, 3)
-
-
-def _matrix(rpy: tuple[float, float, float]) -> FloatArray:
-    # URDF rpy is extrinsic roll about x, then pitch about y, then yaw about z.
-    return Rotation.from_euler("xyz", rpy).as_matrix()
 
 
 def _unit(v: Any) -> FloatArray:
@@ -214,36 +88,16 @@ def _require(cond: bool, what: str) -> None:
         raise ValueError(f"hand structure not supported: {what}")
 
 
-def joint_order(model: HandModel) -> list[JointSpec]:
-    """Joints with every parent before its children (the kernels' link order, minus the root)."""
-    links = {model.root_link}
-    order: list[JointSpec] = []
-    pending = list(model.joints)
-    while pending:
-        ready = [j for j in pending if j.parent in links]
-        _require(bool(ready), "the joint tree is not connected to the root link")
-        for j in ready:
-            links.add(j.child)
-            order.append(j)
-            pending.remove(j)
-    return order
-
-
-def link_names(model: HandModel) -> list[str]:
-    """Link names in the order of the kernels' link arrays (the root first)."""
-    return [model.root_link] + [j.child for j in joint_order(model)]
-
-
 def _rest_poses(model: HandModel, q: dict[str, float]) -> dict[str, FloatArray]:
     """Root-frame 4x4 pose of every link at joint angles ``q`` (numpy; set-up only)."""
     poses = {model.root_link: np.eye(4)}
     for j in joint_order(model):
         t = np.eye(4)
-        t[:3, :3] = _matrix(j.rpy)
+        t[:3, :3] = rpy_matrix(j.rpy)
         t[:3, 3] = j.xyz
         if j.type == "revolute":
             m = np.eye(4)
-            m[:3, :3] = Rotation.from_rotvec(_unit(j.axis) * q.get(j.name, 0.0)).as_matrix()
+            m[:3, :3] = axis_angle_matrix(j.axis, q.get(j.name, 0.0))
             t = t @ m
         poses[j.child] = poses[j.parent] @ t
     return poses
@@ -387,21 +241,7 @@ def hand_arrays(model: HandModel) -> HandArrays:
     """Build (and check) the kernels' view of ``model``; ``ValueError`` names what fails."""
     names = model.actuated_joint_names
     qindex = {n: i for i, n in enumerate(names)}
-    order = joint_order(model)
     links = link_names(model)
-    n_links = len(links)
-    link_parent = np.full(n_links, -1, dtype=np.int64)
-    link_rot = np.tile(np.eye(3), (n_links, 1, 1))
-    link_pos = np.zeros((n_links, 3))
-    link_axis = np.zeros((n_links, 3))
-    link_q = np.full(n_links, -1, dtype=np.int64)
-    for k, j in enumerate(order, start=1):
-        link_parent[k] = links.index(j.parent)
-        link_rot[k] = _matrix(j.rpy)
-        link_pos[k] = j.xyz
-        if j.type == "revolute":
-            link_axis[k] = _unit(j.axis)
-            link_q[k] = qindex[j.name]
     limits = np.array([[model.joint(n).lower, model.joint(n).upper] for n in names])
     rest_by_name = model.rest_positions()
     rest = np.array([rest_by_name[n] for n in names])
@@ -410,14 +250,8 @@ def hand_arrays(model: HandModel) -> HandArrays:
     for finger in model.grasping_fingers:
         for name, function in zip(finger.joints, finger.functions, strict=True):
             scored[qindex[name]] = 1.0
-            if finger.role == "thumb" or function == "flexion":
+            if finger.role == FINGER_ROLES[THUMB] or function == "flexion":
                 solved[qindex[name]] = 1.0
-
-    boxes = model.boxes
-    box_link = np.array([links.index(b.link) for b in boxes], dtype=np.int64)
-    box_rot = np.array([_matrix(b.rpy) for b in boxes]).reshape(len(boxes), 3, 3)
-    box_pos = np.array([b.xyz for b in boxes]).reshape(len(boxes), 3)
-    box_half = 0.5 * np.array([b.size for b in boxes]).reshape(len(boxes), 3)
 
     # Canonical frames are taken with every flexion at 0 and every other joint at rest.
     zero_flex = dict(rest_by_name)
@@ -427,25 +261,25 @@ def hand_arrays(model: HandModel) -> HandArrays:
                 zero_flex[name] = 0.0
     poses = _rest_poses(model, zero_flex)
 
-    flex_count = np.zeros(4, dtype=np.int64)
-    flex_q = np.full((4, MAX_FLEX), -1, dtype=np.int64)
-    flex_sign = np.zeros((4, MAX_FLEX))
-    flex_vec = np.zeros((4, MAX_FLEX, 2))
-    flex_y0 = np.zeros(4)
-    flex_origin = np.zeros((4, 3))
-    flex_frame = np.tile(np.eye(3), (4, 1, 1))
-    table_d = np.zeros((4, TABLE_SIZE))
-    table_phi = np.zeros((4, TABLE_SIZE))
-    centres = np.zeros((4, 3))
-    tip_link = np.zeros(4, dtype=np.int64)
-    tip_centre = np.zeros((4, 3))
-    tip_radius = np.zeros(4)
-    tip_frame = np.zeros((4, 3, 3))
+    flex_count = np.zeros(N_FINGERS, dtype=np.int64)
+    flex_q = np.full((N_FINGERS, MAX_FLEX), -1, dtype=np.int64)
+    flex_sign = np.zeros((N_FINGERS, MAX_FLEX))
+    flex_vec = np.zeros((N_FINGERS, MAX_FLEX, 2))
+    flex_y0 = np.zeros(N_FINGERS)
+    flex_origin = np.zeros((N_FINGERS, 3))
+    flex_frame = np.tile(np.eye(3), (N_FINGERS, 1, 1))
+    table_d = np.zeros((N_FINGERS, TABLE_SIZE))
+    table_phi = np.zeros((N_FINGERS, TABLE_SIZE))
+    centres = np.zeros((N_FINGERS, 3))
+    tip_link = np.zeros(N_FINGERS, dtype=np.int64)
+    tip_centre = np.zeros((N_FINGERS, 3))
+    tip_radius = np.zeros(N_FINGERS)
+    tip_frame = np.zeros((N_FINGERS, 3, 3))
 
     ref = model.joint(model.reference_joint)
     ref_pose = poses[ref.child]
     tc_root = ref_pose[:3, 3].copy()
-    thumb = model.finger("thumb")
+    thumb = model.finger(FINGER_ROLES[THUMB])
     _require(
         thumb.joints[0] == model.reference_joint,
         f"the reference joint {model.reference_joint!r} must be the thumb's first joint",
@@ -471,11 +305,11 @@ def hand_arrays(model: HandModel) -> HandArrays:
             model.joint(n) for n, fn in zip(spec.joints, spec.functions, strict=True)
             if fn == "flexion"
         ]  # fmt: skip
-        if role != "thumb":
+        if f != THUMB:
             _require(bool(flex_joints), f"finger {spec.name!r}: no flexion joint")
         centre_root = poses[tip.link][:3, :3] @ np.asarray(tip.centre) + poses[tip.link][:3, 3]
-        frame_poses = thumb_poses if role == "thumb" else poses
-        centre_here = centre_root if role != "thumb" else (to_turn @ [*centre_root, 1.0])[:3]
+        frame_poses = thumb_poses if f == THUMB else poses
+        centre_here = centre_root if f != THUMB else (to_turn @ [*centre_root, 1.0])[:3]
         chain = _flexion_chain(spec, flex_joints, frame_poses, centre_here, qindex)
         count = len(chain.q)
         flex_count[f] = count
@@ -489,11 +323,11 @@ def hand_arrays(model: HandModel) -> HandArrays:
         tip_centre[f] = tip.centre
         tip_radius[f] = tip.radius
         tip_frame[f] = _tip_frame(spec, flex_joints[-1], poses, centre_root)
-        if role == "thumb":
+        if f == THUMB:
             continue
-        # The middle finger's distance is measured from P_T-C (step ii), the others' within
+        # The opposed finger's distance is measured from P_T-C (step ii), the others' within
         # their flexion plane from their first flexion joint (step vii).
-        if role == "middle":
+        if f == OPPOSED:
             centre = chain.frame.T @ (tc_root - chain.origin)
         else:
             centre = np.array([0.0, chain.y0, 0.0])
@@ -515,29 +349,24 @@ def hand_arrays(model: HandModel) -> HandArrays:
     thumb_hi = max(b[1] for b in thumb_bounds)
     turn_in_ref = np.linalg.inv(ref_pose) @ turn_pose  # at the rotation joint's zero angle
     wrist_base = _wrist_base(model)
-    fingers = np.zeros((4, F_SIZE))
+    fingers = np.zeros((N_FINGERS, F_SIZE))
     fingers[:, F_TIP_CENTRE : F_TIP_CENTRE + 3] = tip_centre
     fingers[:, F_TIP_RADIUS] = tip_radius
-    fingers[:, F_TIP_FRAME : F_TIP_FRAME + 9] = tip_frame.reshape(4, 9)
+    fingers[:, F_TIP_FRAME : F_TIP_FRAME + 9] = tip_frame.reshape(N_FINGERS, 9)
     fingers[:, F_SIGN : F_SIGN + MAX_FLEX] = flex_sign
-    fingers[:, F_VEC : F_VEC + 2 * MAX_FLEX] = flex_vec.reshape(4, 2 * MAX_FLEX)
+    fingers[:, F_VEC : F_VEC + 2 * MAX_FLEX] = flex_vec.reshape(N_FINGERS, 2 * MAX_FLEX)
     fingers[:, F_Y0] = flex_y0
     fingers[:, F_ORIGIN : F_ORIGIN + 3] = flex_origin
-    fingers[:, F_FRAME : F_FRAME + 9] = flex_frame.reshape(4, 9)
+    fingers[:, F_FRAME : F_FRAME + 9] = flex_frame.reshape(N_FINGERS, 9)
     fingers[:, F_CENTRE : F_CENTRE + 3] = centres
-    finger_index = np.full((4, I_SIZE), -1, dtype=np.int64)
+    finger_index = np.full((N_FINGERS, I_SIZE), -1, dtype=np.int64)
     finger_index[:, I_TIP] = tip_link
     finger_index[:, I_COUNT] = flex_count
     finger_index[:, I_Q : I_Q + MAX_FLEX] = flex_q
     constants = np.zeros(C_SIZE)
     # the reference joint's origin frame: undo the joint's own rest turn
-    thumb_rot = (
-        ref_pose[:3, :3] @ Rotation.from_rotvec(_unit(ref.axis) * -zero_flex[ref.name]).as_matrix()
-    )
-    turn_rot = (
-        turn_in_ref[:3, :3]
-        @ Rotation.from_rotvec(_unit(turn.axis) * -zero_flex[turn.name]).as_matrix()
-    )
+    thumb_rot = ref_pose[:3, :3] @ axis_angle_matrix(ref.axis, -zero_flex[ref.name])
+    turn_rot = turn_in_ref[:3, :3] @ axis_angle_matrix(turn.axis, -zero_flex[turn.name])
     constants[C_THUMB_ROT : C_THUMB_ROT + 9] = thumb_rot.ravel()
     constants[C_THUMB_POS : C_THUMB_POS + 3] = tc_root
     constants[C_THUMB_AXIS : C_THUMB_AXIS + 3] = _unit(ref.axis)
@@ -548,15 +377,7 @@ def hand_arrays(model: HandModel) -> HandArrays:
     constants[C_WRIST_BASE : C_WRIST_BASE + 9] = wrist_base.ravel()
     constants[C_TIP_RANGES : C_TIP_RANGES + 4] = np.ravel(model.tip_ranges)
     arrays = HandArrays(
-        link_parent=link_parent,
-        link_rot=link_rot,
-        link_pos=link_pos,
-        link_axis=link_axis,
-        link_q=link_q,
-        box_link=box_link,
-        box_rot=box_rot,
-        box_pos=box_pos,
-        box_half=box_half,
+        kin=kinematics_for(model).arrays,
         limits=limits,
         scored=scored,
         solved=solved,
@@ -582,36 +403,30 @@ def _wrist_base(model: HandModel) -> FloatArray:
 
 def _step_i_distances(arrays: HandArrays) -> FloatArray:
     """Step (i)'s hand constants, sampled over the joint ranges with the kernels' own FK."""
-    from service.core.kinematics.kernels import (
-        link_poses_batch,  # kernels import this module's types
-    )
-
     lim = arrays.limits
     rng = np.random.default_rng(0)  # a fixed sample: the constants must not vary per process
     n = 4096
     q = np.tile(arrays.rest, (n, 1))
     thumb = [int(i) for i in arrays.thumb_q] + [
-        int(i) for i in arrays.flex_q[0, : arrays.flex_count[0]]
+        int(i) for i in arrays.flex_q[THUMB, : arrays.flex_count[THUMB]]
     ]
     u = rng.random((n, len(thumb)))
     for k, j in enumerate(thumb):
         q[:, j] = lim[j, 0] + u[:, k] * (lim[j, 1] - lim[j, 0])
-    m = arrays.flex_q[2, : arrays.flex_count[2]]
-    signs = arrays.flex_sign[2, : arrays.flex_count[2]]
+    m = arrays.flex_q[OPPOSED, : arrays.flex_count[OPPOSED]]
+    signs = arrays.flex_sign[OPPOSED, : arrays.flex_count[OPPOSED]]
     bounds = np.sort(signs[:, None] * lim[m], axis=1)
     phi = np.linspace(bounds[:, 0].max(), bounds[:, 1].min(), n)
     for j, s in zip(m, signs, strict=True):
         q[:, j] = s * phi
-    poses = link_poses_batch(q, arrays)
+    rot, pos = link_poses_of(arrays.kin, q)
 
     def centre(f: int) -> FloatArray:
         k = arrays.tip_link[f]
-        return (
-            np.einsum("nij,j->ni", poses[:, k, :3, :3], arrays.tip_centre[f]) + poses[:, k, :3, 3]
-        )
+        return np.einsum("nij,j->ni", rot[:, k], arrays.tip_centre[f]) + pos[:, k]
 
-    thumb_tip = centre(0)
-    middle_tip = centre(2)
+    thumb_tip = centre(THUMB)
+    middle_tip = centre(OPPOSED)
     d_ms = np.linalg.norm(middle_tip - arrays.thumb_pos, axis=1)
     d_ts = np.linalg.norm(thumb_tip - arrays.thumb_pos, axis=1)
     d_tm = np.linalg.norm(thumb_tip[:, None, :] - middle_tip[None, ::64, :], axis=2)
@@ -642,7 +457,7 @@ def _arrays_for_json(text: str) -> HandArrays:
 
 def arrays_for_model(model: HandModel) -> HandArrays:
     """Cached kernels' view of a hand model: on the model object itself (its JSON document,
-    the key for equal models, costs 2 ms to write: too much for every optimal search), and
+    the key for equal models, costs too much to write for every optimal search), and
     by that document for another object of the same model."""
     return derived(model, "_kernel_arrays", lambda m: _arrays_for_json(m.to_json()))
 

@@ -29,8 +29,6 @@ from pydantic import BaseModel, ConfigDict, Field, StringConstraints, Validation
 from pydantic import model_validator as _model_validator
 
 from service.core.hand.model import (
-    FINGER_ROLES,
-    REST_ROLE,
     BoxSpec,
     Execution,
     FingerSpec,
@@ -40,7 +38,9 @@ from service.core.hand.model import (
     Vec3,
     check_hand_model,
 )
+from service.core.hand.roles import FINGER_ROLES, REST_ROLE, THUMB
 from service.core.hand.urdf import HandImportError, UrdfHand, read_urdf
+from service.core.kinematics.rotations import rpy_product
 
 __all__ = [
     "DEFAULT_TIP_RANGES",
@@ -281,17 +281,6 @@ def parse_mapping(text: str, file: str = "mapping.json") -> HandMapping:
         raise HandImportError("\n".join(lines)) from None
 
 
-def _rotation(rpy: Vec3) -> np.ndarray:
-    (cr, cp, cy), (sr, sp, sy) = (math.cos(a) for a in rpy), (math.sin(a) for a in rpy)
-    return np.array(
-        [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ]
-    )
-
-
 def _unit(v: Vector | np.ndarray, where: str) -> np.ndarray:
     a = np.asarray(v, dtype=float)
     norm = float(np.linalg.norm(a))
@@ -355,7 +344,7 @@ class _Importer:
             self.fail("palm.link", f"link {link!r} must be fixed to root_link {self.root!r}")
         rotation = np.eye(3)
         for j in path:
-            rotation = rotation @ _rotation(j.rpy)
+            rotation = rotation @ rpy_product(j.rpy)
         f = _unit(palm.finger_direction, f"{self.mf}: palm.finger_direction")
         n = _unit(palm.normal, f"{self.mf}: palm.normal")
         cos = float(n @ f)
@@ -489,7 +478,7 @@ class _Importer:
     def model(self) -> HandModel:
         palm_normal, finger_direction = self.palm()
         fingers = self.fingers()
-        thumb = next(f for f in fingers if f.role == "thumb")
+        thumb = next(f for f in fingers if f.role == FINGER_ROLES[THUMB])
         ref = self.m.reference_joint
         if ref != thumb.joints[0]:
             if self.urdf.joint(ref) is None:

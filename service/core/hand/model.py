@@ -15,10 +15,10 @@ from dataclasses import asdict, dataclass, field
 from importlib import resources
 from typing import Any, TypeVar
 
+from service.core.hand.roles import FINGER_ROLES, REST_ROLE
+
 T = TypeVar("T")
 MODEL_FORMAT = 2  # version of the model JSON document
-FINGER_ROLES = ("thumb", "index", "middle", "ring")  # the paper's T, I, M, R, in this order
-REST_ROLE = "rest"  # an extra finger held at its rest posture (still an obstacle)
 JOINT_FUNCTIONS = ("abduction", "rotation", "flexion")
 
 Vec3 = tuple[float, float, float]
@@ -246,11 +246,34 @@ def _triple(values: Any) -> Vec3:
     return (x, y, z)
 
 
+def joint_order(model: HandModel) -> list[JointSpec]:
+    """Joints with every parent before its children (the kernels' link order, minus the root)."""
+    links = {model.root_link}
+    order: list[JointSpec] = []
+    pending = list(model.joints)
+    while pending:
+        ready = [j for j in pending if j.parent in links]
+        if not ready:
+            raise ValueError(
+                "hand structure not supported: the joint tree is not connected to the root link"
+            )
+        for j in ready:
+            links.add(j.child)
+            order.append(j)
+            pending.remove(j)
+    return order
+
+
+def link_names(model: HandModel) -> list[str]:
+    """Link names in the order of the kernels' link arrays (the root first)."""
+    return [model.root_link] + [j.child for j in joint_order(model)]
+
+
 def check_hand_model(model: HandModel) -> None:
     """Raise ``ValueError`` naming the first inconsistency of a model's structure.
 
     The kinematic conditions the solver needs (parallel flexion axes, a thumb that can
-    oppose) are checked where the canonical frames are derived, in ``structure.py``.
+    oppose) are checked where the canonical frames are derived (:mod:`service.core.hand.canonical`).
     """
     for key, value in asdict(model.execution).items():
         if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):

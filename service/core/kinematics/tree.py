@@ -10,7 +10,7 @@ there (the wrist pose of an answer, in the object frame O). Nothing here depends
 finger roles beyond the order of the spheres, so a viewer or another planner can use it.
 
 Link order: the root link first, then every joint's child with parents before children (the
-order of :func:`service.core.hand.canonical.link_names`, which the solver's kernels share).
+order of :func:`service.core.hand.model.link_names`, which the solver's kernels share).
 """
 
 from __future__ import annotations
@@ -21,36 +21,11 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
-from numpy.typing import NDArray
 
-from service.core.hand.canonical import joint_order
-from service.core.hand.model import FINGER_ROLES, HandModel, derived
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
-
-
-class KinematicArrays(NamedTuple):
-    """The compiled kernels' view of a hand's tree and collision geometry (SI units).
-
-    L links (the root is link 0), n actuated joints, B boxes, S fingertip spheres: the four
-    grasping fingers' in :data:`FINGER_ROLES` order, then any rest finger's, in model order.
-    """
-
-    link_parent: IntArray  # (L,) parent link, -1 for the root
-    link_q: IntArray  # (L,) joint-vector index of the joint above the link, -1 if fixed
-    link_rot: FloatArray  # (L, 3, 3) that joint's origin rotation in the parent link
-    link_pos: FloatArray  # (L, 3) that joint's origin position in the parent link
-    link_axis: FloatArray  # (L, 3) unit joint axis in the link's own frame, 0 if fixed
-    joint_link: IntArray  # (n,) the link each actuated joint turns (its child)
-    limits: FloatArray  # (n, 2) joint ranges
-    box_link: IntArray  # (B,) link carrying each box
-    box_rot: FloatArray  # (B, 3, 3) box axes in its link
-    box_pos: FloatArray  # (B, 3) box centre in its link
-    box_half: FloatArray  # (B, 3) half edge lengths
-    sphere_link: IntArray  # (S,) link carrying each fingertip sphere
-    sphere_centre: FloatArray  # (S, 3) sphere centre in its link
-    sphere_radius: FloatArray  # (S,)
+from service.core.hand.arrays import FloatArray, IntArray, KinematicArrays
+from service.core.hand.model import HandModel, derived, joint_order
+from service.core.hand.roles import FINGER_ROLES
+from service.core.kinematics.rotations import about_axis, rpy_matrix
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,20 +45,6 @@ class HandKinematics:
             raise KeyError(f"no link {name!r}") from None
 
 
-def _rpy_matrix(rpy: tuple[float, float, float]) -> FloatArray:
-    # URDF rpy: extrinsic roll about x, then pitch about y, then yaw about z: Rz·Ry·Rx
-    cr, sr = math.cos(rpy[0]), math.sin(rpy[0])
-    cp, sp = math.cos(rpy[1]), math.sin(rpy[1])
-    cy, sy = math.cos(rpy[2]), math.sin(rpy[2])
-    return np.array(
-        [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ]
-    )
-
-
 def build_kinematics(model: HandModel) -> HandKinematics:
     """Pack ``model`` for the kernels (uncached: use :func:`kinematics_for`)."""
     joints = tuple(model.actuated_joint_names)
@@ -100,7 +61,7 @@ def build_kinematics(model: HandModel) -> HandKinematics:
     joint_link = np.zeros(len(joints), dtype=np.int64)
     for k, j in enumerate(order, start=1):
         link_parent[k] = index[j.parent]
-        link_rot[k] = _rpy_matrix(j.rpy)
+        link_rot[k] = rpy_matrix(j.rpy)
         link_pos[k] = j.xyz
         if j.type == "revolute":
             axis = np.asarray(j.axis, dtype=float)
@@ -121,7 +82,7 @@ def build_kinematics(model: HandModel) -> HandKinematics:
         joint_link=joint_link,
         limits=limits.reshape(len(joints), 2),
         box_link=np.array([index[b.link] for b in boxes], dtype=np.int64),
-        box_rot=np.array([_rpy_matrix(b.rpy) for b in boxes]).reshape(len(boxes), 3, 3),
+        box_rot=np.array([rpy_matrix(b.rpy) for b in boxes]).reshape(len(boxes), 3, 3),
         box_pos=np.array([b.xyz for b in boxes], dtype=float).reshape(len(boxes), 3),
         box_half=0.5 * np.array([b.size for b in boxes], dtype=float).reshape(len(boxes), 3),
         sphere_link=np.array([index[t.link] for t in tips], dtype=np.int64),
@@ -153,8 +114,7 @@ def _link_pose(
     pos: FloatArray,
 ) -> None:
     """Link ``k``'s pose from its parent's (already in ``rot``/``pos``): the joint origin,
-    then the joint's turn about its axis (Rodrigues, in scalars: numba would allocate a 3x3
-    per link)."""
+    then the joint's turn about its axis (in scalars: numba would allocate a 3x3 per link)."""
     p = parent[k]
     # the parent's axes and the joint origin's, in scalars (each array read costs index
     # arithmetic), then the joint's turn
@@ -179,13 +139,9 @@ def _link_pose(
     m22 = p20 * l02 + p21 * l12 + p22 * l22
     j = link_q[k]
     if j >= 0:
-        x, y, z = link_axis[k, 0], link_axis[k, 1], link_axis[k, 2]
-        c = math.cos(q[j])
-        s = math.sin(q[j])
-        v = 1.0 - c
-        r00, r01, r02 = c + x * x * v, x * y * v - z * s, x * z * v + y * s
-        r10, r11, r12 = y * x * v + z * s, c + y * y * v, y * z * v - x * s
-        r20, r21, r22 = z * x * v - y * s, z * y * v + x * s, c + z * z * v
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = about_axis(
+            link_axis[k, 0], link_axis[k, 1], link_axis[k, 2], math.cos(q[j]), math.sin(q[j])
+        )
         m00, m01, m02 = (
             m00 * r00 + m01 * r10 + m02 * r20,
             m00 * r01 + m01 * r11 + m02 * r21,
@@ -236,6 +192,13 @@ def update_links(
         if k < 0:
             break
         _link_pose(k, q, parent, link_q, link_rot, link_pos, link_axis, rot, pos)
+
+
+@njit(cache=True, nogil=True)
+def pose_scratch(kin: KinematicArrays) -> tuple[FloatArray, FloatArray]:
+    """Arrays for :func:`link_poses` to write (rot, pos), allocated once per batch."""
+    n_links = kin.link_parent.shape[0]
+    return np.zeros((n_links, 3, 3)), np.zeros((n_links, 3))
 
 
 @njit(cache=True, nogil=True)
@@ -345,29 +308,23 @@ def _joint_vectors(kin: HandKinematics, q: Any) -> FloatArray:
     return q
 
 
+def link_poses_of(kin: KinematicArrays, q: Any) -> tuple[FloatArray, FloatArray]:
+    """Every link's rotation and origin in the root-link frame for joint vector(s) ``q``:
+    (n,) gives (L, 3, 3), (L, 3); (..., n) gives (..., L, 3, 3), (..., L, 3)."""
+    q = np.ascontiguousarray(q, dtype=np.float64)
+    flat = q.reshape(-1, q.shape[-1])
+    n_links = kin.link_parent.shape[0]
+    rot = np.empty((flat.shape[0], n_links, 3, 3))
+    pos = np.empty((flat.shape[0], n_links, 3))
+    link_poses_many(flat, kin, rot, pos)
+    return rot.reshape(*q.shape[:-1], n_links, 3, 3), pos.reshape(*q.shape[:-1], n_links, 3)
+
+
 def forward_kinematics(model: HandModel, q: Any) -> tuple[FloatArray, FloatArray]:
-    """Every link's rotation (L, 3, 3) and origin (L, 3) in the root-link frame for one joint
-    vector ``q`` (n,) in ``model.actuated_joint_names`` order."""
+    """:func:`link_poses_of` the model, for ``q`` in ``model.actuated_joint_names`` order:
+    (n,) → (L, 3, 3), (L, 3); (..., n) → (..., L, 3, 3), (..., L, 3)."""
     kin = kinematics_for(model)
-    q = _joint_vectors(kin, q)
-    if q.ndim != 1:
-        raise ValueError("one joint vector (n,): forward_kinematics_batch takes (N, n)")
-    n_links = len(kin.links)
-    rot = np.empty((n_links, 3, 3))
-    pos = np.empty((n_links, 3))
-    link_poses(q, kin.arrays, rot, pos)
-    return rot, pos
-
-
-def forward_kinematics_batch(model: HandModel, q: Any) -> tuple[FloatArray, FloatArray]:
-    """:func:`forward_kinematics` for joint vectors ``q`` (N, n): (N, L, 3, 3), (N, L, 3)."""
-    kin = kinematics_for(model)
-    q = _joint_vectors(kin, q).reshape(-1, len(kin.joints))
-    n_links = len(kin.links)
-    rot = np.empty((q.shape[0], n_links, 3, 3))
-    pos = np.empty((q.shape[0], n_links, 3))
-    link_poses_many(q, kin.arrays, rot, pos)
-    return rot, pos
+    return link_poses_of(kin.arrays, _joint_vectors(kin, q))
 
 
 def lowest_above(model: HandModel, q: Any, normal: Any, offset: Any) -> FloatArray:
@@ -420,13 +377,7 @@ def collision_geometry(
     frame; (3, 3)/(3,) or one per joint vector)."""
     kin = kinematics_for(model)
     a = kin.arrays
-    q = _joint_vectors(kin, q)
-    if q.ndim == 1:
-        rot, pos = forward_kinematics(model, q)
-    else:
-        rot, pos = forward_kinematics_batch(model, q.reshape(-1, q.shape[-1]))
-        rot = rot.reshape(*q.shape[:-1], *rot.shape[1:])
-        pos = pos.reshape(*q.shape[:-1], *pos.shape[1:])
+    rot, pos = link_poses_of(a, _joint_vectors(kin, q))
     rot, pos = in_frame(rot, pos, wrist_rot, wrist_pos)
     box_frame = rot[..., a.box_link, :, :]
     sphere_frame = rot[..., a.sphere_link, :, :]
@@ -450,14 +401,15 @@ __all__ = [
     "build_kinematics",
     "collision_geometry",
     "forward_kinematics",
-    "forward_kinematics_batch",
     "in_frame",
     "kinematics_for",
     "link_poses",
     "link_poses_many",
+    "link_poses_of",
     "lowest_above",
     "lowest_above_planes",
     "lowest_along",
     "point_jacobian",
+    "pose_scratch",
     "update_links",
 ]

@@ -53,7 +53,9 @@ import numpy as np
 from numba import njit
 
 from service.core.hand.canonical import arrays_for_model
-from service.core.hand.model import FINGER_ROLES, Execution, HandModel, derived
+from service.core.hand.model import Execution, HandModel, derived
+from service.core.hand.roles import FINGER_ROLES, N_FINGERS, PRESSING, THUMB
+from service.core.kinematics.rotations import about_axis
 from service.core.kinematics.tree import (
     FloatArray,
     IntArray,
@@ -63,7 +65,7 @@ from service.core.kinematics.tree import (
     lowest_along,
     point_jacobian,
 )
-from service.core.solve import ik
+from service.core.solve import ik, layout
 
 NEWTON_STEPS = 8  # on the tip's gap: 2 or 3 reach ROOT_TOL from the grasp
 SCAN_STEP = 0.05  # rad: pregrasp opening scan cell (a 1 cm clearance takes ~0.05-0.1 rad)
@@ -95,13 +97,13 @@ class FingerArrays(NamedTuple):
     """The four grasping fingers (:data:`FINGER_ROLES` order) as the postures kernel reads
     them; rows are padded with -1 past each finger's count."""
 
-    joints: IntArray  # (4, J) joint-vector indices of every joint of the finger, root to tip
-    open_q: IntArray  # (4, K) its flexion joints
-    open_dir: FloatArray  # (4, K) the sign that opens each of them (the reverse of closing)
-    moving: IntArray  # (4, M) links that turn with the flexion
-    moving_m: IntArray  # (4, M) how many of the finger's flexion joints are above each
-    boxes: IntArray  # (4, Bf) boxes on those links
-    box_m: IntArray  # (4, Bf) how many of the finger's flexion joints are above each
+    joints: IntArray  # (fingers, J) joint-vector indices of every joint of the finger, root to tip
+    open_q: IntArray  # (fingers, K) its flexion joints
+    open_dir: FloatArray  # (fingers, K) the sign that opens each of them (the reverse of closing)
+    moving: IntArray  # (fingers, M) links that turn with the flexion
+    moving_m: IntArray  # (fingers, M) how many of the finger's flexion joints are above each
+    boxes: IntArray  # (fingers, Bf) boxes on those links
+    box_m: IntArray  # (fingers, Bf) how many of the finger's flexion joints are above each
 
 
 def _padded(rows: list[list[int]], dtype: Any = np.int64, fill: float = -1) -> Any:
@@ -174,11 +176,11 @@ def finger_arrays_for(model: HandModel) -> FingerArrays:
 # ------------------------------------------------------------------------------ kernels
 # The search poses nothing: a finger's flexion joints turn about their axis lines at the grasp
 # (the product of exponentials), so an opening costs a few rotations, and only the final one is
-# written into the link poses. Numba counts a reference (an atomic operation, ~10 ns) for each
+# written into the link poses. Numba counts a reference (an atomic operation) for each
 # array a compiled call is handed and for each ``kin.field`` it evaluates, so the helpers run
 # per opening step take plain arrays, those run once per finger are inlined, and every kernel
 # takes the fields it reads out of the tuples once. (Inlining the per-step helpers too saves
-# a tenth of the time and triples the compile time, to ~30 s.)
+# little time and multiplies the compile time.)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -270,10 +272,7 @@ def _tip_gap(
             c, s = cos_d, open_dir[f, i] * sin_d
         else:
             c, s = math.cos(room[i]), open_dir[f, i] * math.sin(room[i])
-        v = 1.0 - c
-        m00, m01, m02 = c + x * x * v, x * y * v - z * s, x * z * v + y * s
-        m10, m11, m12 = y * x * v + z * s, c + y * y * v, y * z * v - x * s
-        m20, m21, m22 = z * x * v - y * s, z * y * v + x * s, c + z * z * v
+        m00, m01, m02, m10, m11, m12, m20, m21, m22 = about_axis(x, y, z, c, s)
         for col in range(4):
             if i == 0:
                 e0 = 1.0 if col == 0 else 0.0
@@ -309,7 +308,7 @@ def _tip_gap(
     cx = wp[0] + wr[0, 0] * p0 + wr[0, 1] * p1 + wr[0, 2] * p2
     cz = wp[2] + wr[2, 0] * p0 + wr[2, 1] * p1 + wr[2, 2] * p2
     vx = wr[0, 0] * v0 + wr[0, 1] * v1 + wr[0, 2] * v2
-    if f == 0:
+    if f == THUMB:
         return -hw - (cx + radius), -vx, cx, cz
     return cx - radius - hw, vx, cx, cz
 
@@ -516,13 +515,13 @@ def _squeeze(
     jac = np.empty((3, joints.shape[1]))
     point = np.empty(3)
     clamped = False
-    n_pushing = 3.0  # index, middle, ring; the thumb balances them
-    for f in range(4):
-        push = n_pushing * force if f == 0 else -force  # along O's x
+    n_pushing = float(len(PRESSING))  # the thumb balances them
+    for f in range(N_FINGERS):
+        push = n_pushing * force if f == THUMB else -force  # along O's x
         for i in range(3):  # the contact point in the root frame: wrᵀ (p − wp)
             point[i] = 0.0
             for r in range(3):
-                point[i] += wr[r, i] * (row[ik.CONT + 3 * f + r] - wp[r])
+                point[i] += wr[r, i] * (row[layout.CONT + 3 * f + r] - wp[r])
         point_jacobian(kin, rot, pos, sphere_link[f], point, joints[f], jac)
         for c in range(joints.shape[1]):
             j = joints[f, c]
@@ -553,7 +552,7 @@ def _pregrasp(
     gs = np.empty((k_flex, 3, 4))
     boxes = np.empty((fa.boxes.shape[1], 13))
     achieved = np.inf
-    for f in range(4):
+    for f in range(N_FINGERS):
         widest = 0.0
         count: Any = np.int64(0)  # not the literal 0 (see _finger_boxes)
         for i in range(k_flex):
@@ -605,12 +604,12 @@ def postures_into(
     and the execution parameters; NaN for an unsolved row. ``q`` (n,), ``rot`` (L, 3, 3),
     ``pos`` (L, 3) are scratch."""
     n = kin.limits.shape[0]
-    if row[ik.STATUS] != ik.OK:
+    if row[layout.STATUS] != ik.OK:
         out[:] = np.nan
         return
-    wr = row[ik.WROT : ik.WROT + 9].reshape((3, 3))
-    wp = row[ik.WPOS : ik.WPOS + 3]
-    grasp = row[ik.Q0 : ik.Q0 + n]
+    wr = row[layout.WROT : layout.WROT + 9].reshape((3, 3))
+    wp = row[layout.WPOS : layout.WPOS + 3]
+    grasp = row[layout.Q0 : layout.Q0 + n]
     q[:] = grasp
     link_poses(q, kin, rot, pos)
     squeeze = out[P_PREGRASP + n : P_PREGRASP + 2 * n]
@@ -662,7 +661,7 @@ def postures_one(
     out: FloatArray,
 ) -> None:
     """:func:`postures_into` with its scratch made here: each array handed over from Python
-    costs a fifth of a microsecond."""
+    costs a dispatch of its own."""
     n_links = kin.link_parent.shape[0]
     q = np.empty(kin.limits.shape[0])
     rot = np.empty((n_links, 3, 3))
@@ -779,16 +778,16 @@ def grasp_postures(
     kin = kinematics_for(model)
     fa = finger_arrays_for(model)
     clearance, force, stiffness = execution_values(execution)
-    if row[ik.STATUS] != ik.OK:
+    if row[layout.STATUS] != ik.OK:
         raise ValueError("the row holds no solved configuration")
     n = len(kin.joints)
     out = np.empty(postures_row_size(n))
     r = np.asarray(row, dtype=np.float64)
     postures_one(kin.arrays, fa, r, float(height), float(width), clearance, force, stiffness, out)
     if isinstance(row, list):  # as service.core.grasp holds it
-        grasp: list[float] = row[ik.Q0 : ik.Q0 + n]
+        grasp: list[float] = row[layout.Q0 : layout.Q0 + n]
     else:
-        grasp = r[ik.Q0 : ik.Q0 + n].tolist()
+        grasp = r[layout.Q0 : layout.Q0 + n].tolist()
     return Postures.from_rows(out.tolist(), grasp)
 
 
@@ -805,7 +804,7 @@ def many_postures(
     kin = kinematics_for(model)
     fa = finger_arrays_for(model)
     n = len(kin.joints)
-    r = np.ascontiguousarray(rows, dtype=np.float64).reshape(-1, ik.row_size(n))
+    r = np.ascontiguousarray(rows, dtype=np.float64).reshape(-1, layout.row_size(n))
     h = np.ascontiguousarray(np.broadcast_to(np.asarray(heights, dtype=float), r.shape[:1]))
     w = np.ascontiguousarray(np.broadcast_to(np.asarray(widths, dtype=float), r.shape[:1]))
     if isinstance(executions, Execution):
@@ -820,7 +819,7 @@ def many_postures(
         values = np.array([checked[id(e)] for e in executions]).reshape(-1, 3)
     out = np.empty((r.shape[0], postures_row_size(n)))
     postures_many(kin.arrays, fa, r, h, w, values, out)
-    return PostureBatch(out, r[:, ik.Q0 : ik.Q0 + n])
+    return PostureBatch(out, r[:, layout.Q0 : layout.Q0 + n])
 
 
 __all__ = [

@@ -8,8 +8,10 @@ import numpy as np
 from numba import njit
 
 from service.core.hand.canonical import C_STEP_I, F_TIP_RADIUS, FloatArray, HandArrays
-from service.core.kinematics.kernels import pose_scratch
-from service.core.solve.ik import HALLOW, INLIM, Q0, STATUS, is_valid
+from service.core.hand.roles import OPPOSED, THUMB
+from service.core.kinematics.tree import pose_scratch
+from service.core.solve.ik import is_valid
+from service.core.solve.layout import HALLOW, INLIM, Q0, STATUS
 from service.core.solve.steps import solve_one
 
 # Probe lattice around step (i)'s point before climbing: offsets of ±2 cells of PROBE_CELL in
@@ -38,10 +40,9 @@ def _evaluate(
     row: FloatArray,
     rot: FloatArray,
     pos: FloatArray,
-    work: FloatArray,
 ) -> float:
     """Solve the configuration for ``tc`` into ``row`` and return its search score."""
-    q = solve_one(height, width, tc, hand, decay, row, rot, pos, work)
+    q = solve_one(height, width, tc, hand, decay, row, rot, pos)
     return _score(height, q, row)
 
 
@@ -53,8 +54,8 @@ def initial_reference(hand: HandArrays, width: float, out: FloatArray) -> None:
     interpolated between the hand's extreme distances in proportion to D_TS-MS / D_TS-MS max.
     When they do not meet, the point between them on the grasp plane is used.
     """
-    cm = 0.5 * width + hand.fingers[2, F_TIP_RADIUS]  # P_M-S at x = +cm
-    ct = 0.5 * width + hand.fingers[0, F_TIP_RADIUS]  # P_T-S at x = -ct
+    cm = 0.5 * width + hand.fingers[OPPOSED, F_TIP_RADIUS]  # P_M-S at x = +cm
+    ct = 0.5 * width + hand.fingers[THUMB, F_TIP_RADIUS]  # P_T-S at x = -ct
     d_ms_min, d_ms_max, d_ts_min, d_ts_max, d_tm_max = hand.constants[C_STEP_I : C_STEP_I + 5]
     ratio = (cm + ct) / d_tm_max
     r1 = d_ms_min + (d_ms_max - d_ms_min) * ratio
@@ -81,7 +82,6 @@ def search_one(
     scratch: FloatArray,
     rot: FloatArray,
     pos: FloatArray,
-    work: FloatArray,
 ) -> tuple[int, float]:
     """Step (viii): greedy ascent of Q over P_T-C from ``start`` (3,).
 
@@ -94,7 +94,7 @@ def search_one(
     """
     best = np.empty(3)
     best[:] = start
-    q_best = _evaluate(height, width, best, hand, decay, out, rot, pos, work)
+    q_best = _evaluate(height, width, best, hand, decay, out, rot, pos)
     evals = 1
     if probe:  # a lattice around the start: the Q landscape has many local maxima
         origin = best.copy()
@@ -105,7 +105,7 @@ def search_one(
                     trial[0] = origin[0] + i * PROBE_CELL
                     trial[1] = origin[1] + j * PROBE_CELL
                     trial[2] = origin[2] + k * PROBE_CELL
-                    q = _evaluate(height, width, trial, hand, decay, scratch, rot, pos, work)
+                    q = _evaluate(height, width, trial, hand, decay, scratch, rot, pos)
                     evals += 1
                     if q > q_best:
                         q_best = q
@@ -123,7 +123,7 @@ def search_one(
             for sign in (-1.0, 1.0):
                 trial[:] = best
                 trial[axis] += sign * step
-                q = _evaluate(height, width, trial, hand, decay, scratch, rot, pos, work)
+                q = _evaluate(height, width, trial, hand, decay, scratch, rot, pos)
                 evals += 1
                 if q > q_cand:
                     q_cand = q
@@ -156,7 +156,7 @@ def search_many(
     final_step: FloatArray,
 ) -> None:
     """Batch of :func:`search_one`; objects without ``use_start`` begin from step (i)."""
-    rot, pos, work = pose_scratch(hand)
+    rot, pos = pose_scratch(hand.kin)
     scratch = np.empty(Q0 + hand.limits.shape[0])
     start = np.empty(3)
     for s in range(heights.shape[0]):
@@ -178,7 +178,6 @@ def search_many(
             scratch,
             rot,
             pos,
-            work,
         )
         evals[s] = e
         final_step[s] = st

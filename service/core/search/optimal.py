@@ -10,12 +10,13 @@ import numpy as np
 from service.core.hand.canonical import FloatArray, HandArrays
 from service.core.hand.model import HandModel
 from service.core.search.greedy import initial_reference, search_many
-from service.core.solve import ik
+from service.core.solve import layout
 from service.core.solve.configurations import Configurations, as_hand_arrays, check_sizes
 from service.core.solve.quality import QualityParams
 
-# Objects per compiled call: a search takes a few ms, so a chunk returns to Python within
-# ~0.1 s, where a signal (a build's cancel) is handled; one call for thousands held it seconds.
+# Objects per compiled call: a chunk of searches returns to Python soon (``bench/bench_core.py``
+# times one search: docs/performance.md), where a signal (a build's cancel) is handled; one
+# call for thousands held it far longer.
 SEARCH_CHUNK = 32
 
 
@@ -87,7 +88,7 @@ def optimal_configurations(
     else:
         start = np.ascontiguousarray(np.asarray(starts, dtype=float).reshape(n, 3))
     use = np.all(np.isfinite(start), axis=1)
-    out = np.empty((n, ik.row_size(arrays.limits.shape[0])))
+    out = np.empty((n, layout.row_size(arrays.limits.shape[0])))
     evals = np.zeros(n, dtype=np.int64)
     final = np.zeros(n)
     start = np.where(use[:, None], start, 0.0)

@@ -8,17 +8,22 @@ import numpy as np
 
 from service.core.hand.canonical import FloatArray, HandArrays, arrays_for, arrays_for_model
 from service.core.hand.model import HandModel
-from service.core.solve import ik
+from service.core.hand.roles import N_FINGERS, ON_FACE, OPPOSED, THUMB, finger_name
+from service.core.solve import ik, layout
 from service.core.solve.quality import QualityParams
 from service.core.solve.steps import solve_many
 
 STATUS_TEXT = {
     ik.OK: "solved",
-    ik.MIDDLE_UNREACHABLE: "the middle finger cannot reach its contact from this reference point",
-    ik.NO_WRIST_ORIENTATION: "no wrist orientation brings the middle finger onto its contact",
-    ik.THUMB_UNREACHABLE: "the thumb cannot reach its contact",
-    ik.INDEX_UNREACHABLE: "the index finger cannot reach the fingers' face",
-    ik.RING_UNREACHABLE: "the ring finger cannot reach the fingers' face",
+    ik.OPPOSED_UNREACHABLE: f"the {finger_name(OPPOSED)} cannot reach its contact from this "
+    "reference point",
+    ik.NO_WRIST_ORIENTATION: f"no wrist orientation brings the {finger_name(OPPOSED)} onto its "
+    "contact",
+    ik.THUMB_UNREACHABLE: f"the {finger_name(THUMB)} cannot reach its contact",
+    **{
+        status: f"the {finger_name(f)} cannot reach the fingers' face"
+        for f, status in zip(ON_FACE, ik.ON_FACE_UNREACHABLE, strict=True)
+    },
     ik.BAD_INPUT: "height and width must be finite and positive",
     ik.PRUNED: "not searched: lower heights of this width were already infeasible",
     ik.NO_REGION: "no fitted region of the table holds this size",
@@ -29,7 +34,7 @@ STATUS_TEXT = {
 class Configurations:
     """Solved hand configurations, leading axis n (one per object).
 
-    Frames: object frame O (DESIGN.md). Lengths in metres, angles in radians. Finger order in
+    Frames: object frame O (docs/geometry.md). Lengths in metres, angles in radians. Finger order in
     the (n, 4, ...) arrays is thumb, index, middle, ring.
     """
 
@@ -43,61 +48,63 @@ class Configurations:
 
     @property
     def joints(self) -> FloatArray:  # (n, joints), URDF joint order
-        return self.rows[:, ik.Q0 :]
+        return self.rows[:, layout.Q0 :]
 
     @property
     def wrist_position(self) -> FloatArray:  # (n, 3) root link origin in O
-        return self.rows[:, ik.WPOS : ik.WPOS + 3]
+        return layout.WRIST_POSITION.of_rows(self.rows)
 
     @property
     def wrist_rotation(self) -> FloatArray:  # (n, 3, 3) root link axes in O
-        return self.rows[:, ik.WROT : ik.WROT + 9].reshape(-1, 3, 3)
+        return layout.WRIST_ROTATION.of_rows(self.rows).reshape(-1, 3, 3)
 
     @property
     def wrist_angles(self) -> FloatArray:  # (n, 3) Θ_H-4, Θ_H-5, Θ_H-6
-        return self.rows[:, ik.WANG : ik.WANG + 3]
+        return layout.WRIST_ANGLES.of_rows(self.rows)
 
     @property
-    def tip_angles(self) -> FloatArray:  # (n, 4, 2) Θ_F-11, Θ_F-12
-        return self.rows[:, ik.TANG : ik.TANG + 8].reshape(-1, 4, 2)
+    def tip_angles(self) -> FloatArray:  # (n, fingers, 2) Θ_F-11, Θ_F-12
+        return layout.TIP_ANGLES.of_rows(self.rows).reshape(-1, N_FINGERS, 2)
 
     @property
-    def tip_centres(self) -> FloatArray:  # (n, 4, 3) fingertip sphere centres in O
-        return self.rows[:, ik.TIPS : ik.TIPS + 12].reshape(-1, 4, 3)
+    def tip_centres(self) -> FloatArray:  # (n, fingers, 3) fingertip sphere centres in O
+        return layout.TIP_CENTRES.of_rows(self.rows).reshape(-1, N_FINGERS, 3)
 
     @property
-    def contacts(self) -> FloatArray:  # (n, 4, 3) contact points in O
-        return self.rows[:, ik.CONT : ik.CONT + 12].reshape(-1, 4, 3)
+    def contacts(self) -> FloatArray:  # (n, fingers, 3) contact points in O
+        return layout.CONTACTS.of_rows(self.rows).reshape(-1, N_FINGERS, 3)
 
     @property
     def quality(self) -> FloatArray:  # (n, 4) q, q_hand, q_fingertips, q_height
-        return self.rows[:, ik.QUAL : ik.QUAL + 4]
+        return layout.QUALITY.of_rows(self.rows)
 
     @property
     def q(self) -> FloatArray:  # (n,)
-        return self.rows[:, ik.QUAL]
+        return self.rows[:, layout.QUAL]
 
     @property
     def allowed_height(self) -> FloatArray:  # (n,)
-        return self.rows[:, ik.HALLOW]
+        return self.rows[:, layout.HALLOW]
 
     @property
     def status(self) -> np.ndarray:  # (n,) int, see STATUS_TEXT
-        return self.rows[:, ik.STATUS].astype(np.int64)
+        return self.rows[:, layout.STATUS].astype(np.int64)
 
     @property
     def within_limits(self) -> np.ndarray:  # (n,) bool: joints and fingertip angles in range
-        return self.rows[:, ik.INLIM] > 0.5
+        return self.rows[:, layout.INLIM] > 0.5
 
     @property
     def reference_points(self) -> FloatArray:  # (n, 3) P_T-C in O
-        return self.rows[:, ik.REF : ik.REF + 3]
+        return layout.REFERENCE.of_rows(self.rows)
 
     @property
     def valid(self) -> np.ndarray:
         """(n,) bool: solved, every angle within its range, and the desired height fits."""
         r = self.rows
-        valid = ik.is_valid(r[:, ik.STATUS], r[:, ik.INLIM], r[:, ik.HALLOW], self.heights)
+        valid = ik.is_valid(
+            r[:, layout.STATUS], r[:, layout.INLIM], r[:, layout.HALLOW], self.heights
+        )
         return np.asarray(valid, dtype=bool)
 
 
@@ -128,6 +135,6 @@ def solve_configurations(
     tc = np.ascontiguousarray(np.asarray(reference_points, dtype=float).reshape(-1, 3))
     if tc.shape[0] != h.shape[0]:
         raise ValueError(f"reference_points must have shape ({h.shape[0]}, 3), got {tc.shape}")
-    out = np.empty((h.shape[0], ik.row_size(arrays.limits.shape[0])))
+    out = np.empty((h.shape[0], layout.row_size(arrays.limits.shape[0])))
     solve_many(h, w, tc, arrays, (params or QualityParams()).as_array(), out)
     return Configurations(h, w, out)

@@ -1,6 +1,6 @@
 """Compiled steps (ii)–(vii) of the paper for one reference point P_T-C.
 
-Object frame O (DESIGN.md): x from the thumb's face to the fingers' face, z into the hand,
+Object frame O (docs/geometry.md): x from the thumb's face to the fingers' face, z into the hand,
 grasp plane z = 0. Fingertip-centre targets: thumb (-w/2 - r, 0, 0), middle (w/2 + r, 0, 0),
 index and ring on the line x = w/2 + r, z = 0. The rules fixing what the paper leaves open
 are in docs/geometry.md; each function below names the one it applies.
@@ -35,33 +35,17 @@ from service.core.hand.canonical import (
     HandArrays,
     IntArray,
 )
-from service.core.kinematics.kernels import (
-    joint_quality,
-)
+from service.core.hand.roles import THUMB
+from service.core.solve.quality import joint_quality
 
-# Output row layout of solve_one (a flat float64 row keeps the compiled interface small); the
-# hand's joint angles come last, so the row is Q0 + n floats for a hand of n joints.
-WPOS = 0  # wrist (root link) position in O, 3
-WROT = 3  # wrist rotation in O, 3x3 row-major
-WANG = 12  # Θ_H-4, Θ_H-5, Θ_H-6
-TANG = 15  # Θ_F-11, Θ_F-12 per finger T, I, M, R (8)
-TIPS = 23  # fingertip centres in O, 4x3
-CONT = 35  # contact points in O, 4x3
-QUAL = 47  # q, q_hand, q_fingertips, q_height
-HALLOW = 51  # allowed height
-STATUS = 52  # 0 ok, else the first step that failed (see STATUS_TEXT)
-INLIM = 53  # 1.0 when every joint and fingertip angle is within its range
-REF = 54  # the reference point P_T-C used, 3
-Q0 = 57  # the joint angles, URDF order
-
-
-def row_size(n_joints: int) -> int:
-    """Length of a solver row for a hand of ``n_joints`` actuated joints."""
-    return Q0 + n_joints
-
-
-OK, MIDDLE_UNREACHABLE, NO_WRIST_ORIENTATION, THUMB_UNREACHABLE = 0, 1, 2, 3
-INDEX_UNREACHABLE, RING_UNREACHABLE, BAD_INPUT = 4, 5, 6
+# Status codes, stored with every sample of a table set (so their values stay): 0 solved,
+# else the step that failed.
+OK = 0
+OPPOSED_UNREACHABLE = 1  # step (ii): the finger the thumb opposes
+NO_WRIST_ORIENTATION = 2  # step (iii)
+THUMB_UNREACHABLE = 3  # step (iv)
+ON_FACE_UNREACHABLE = (4, 5)  # step (vii), one per finger of roles.ON_FACE
+BAD_INPUT = 6
 PRUNED = 7  # offline: not searched, lower heights of its width were already infeasible
 NO_REGION = 8  # online: no fitted region of the table holds the size
 LIMIT_TOL = 1e-9  # rad: round-off allowance when testing a value against its range
@@ -84,7 +68,7 @@ def _wrap(a: float) -> float:
 
 # The helpers called many times per configuration take a finger's arrays, not the whole
 # HandArrays: numba passes that tuple of ~40 arrays by value, and copying it at every call of a
-# small helper cost more than the helper (2 Newton steps: 0.54 µs with it, 0.14 µs without).
+# small helper cost more than the helper (2 Newton steps took several times as long with it).
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -133,7 +117,7 @@ def flex_from_distance(hand: HandArrays, f: int, distance: float) -> tuple[bool,
         return False, 0.0
     lo = 0
     hi = n - 1
-    while hi - lo > 1:  # bisection: numba's searchsorted costs ~0.4 µs a call here
+    while hi - lo > 1:  # bisection: numba's searchsorted costs more per call here
         mid = (lo + hi) // 2
         if table_d[mid] <= distance:
             lo = mid
@@ -330,7 +314,7 @@ def _thumb_angles(
     g: FloatArray,
 ) -> tuple[float, float]:  # fmt: skip
     """The reference and rotation joints' angles at a root phi of branch ``sigma``."""
-    chain = _chain(hand, 0)
+    chain = _chain(hand, THUMB)
     a = hand.constants[C_TURN_AXIS : C_TURN_AXIS + 3]
     _, _, _, big_a, big_b, d, root = _thumb_residuals(chain, a, math.cos(phi), math.sin(phi), c, g)
     r2 = big_a * big_a + big_b * big_b
@@ -387,14 +371,14 @@ def thumb_ik(hand: HandArrays, target: FloatArray, decay: float, q: FloatArray) 
     c[8] = _dot(ax, target) - _dot(ax, p)  # what the rotation joint must give along the axis
     c[9] = _dot(p, p) - _dot(target, target)
     g = np.empty(3)
-    chain = _chain(hand, 0)
+    chain = _chain(hand, THUMB)
     turn_axis = a
     lo, hi = hand.constants[C_SCAN], hand.constants[C_SCAN + 1]
     step = (hi - lo) / THUMB_SCAN
     tq = hand.thumb_q
-    fq = hand.finger_index[0, I_Q : I_Q + MAX_FLEX]
-    fs = hand.fingers[0, F_SIGN : F_SIGN + MAX_FLEX]
-    n_flex = hand.finger_index[0, I_COUNT]
+    fq = hand.finger_index[THUMB, I_Q : I_Q + MAX_FLEX]
+    fs = hand.fingers[THUMB, F_SIGN : F_SIGN + MAX_FLEX]
+    n_flex = hand.finger_index[THUMB, I_COUNT]
     best_q = -1.0
     best_base = 0.0
     best_turn = 0.0

@@ -1,19 +1,47 @@
-"""The paper's quality measure (§2.3): parameters and plain-Python access to the factors.
-
-The factors themselves are compiled in :mod:`service.core.kinematics.kernels` so the solver
-and these helpers share one implementation.
+"""The paper's quality measure (§2.3): the compiled factor of each joint, each fingertip angle
+and the allowed height, and the decay rates a build is made with. The solver's kernels and
+Python callers share this one implementation of each factor.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
-
-from service.core.kinematics.kernels import height_quality, joint_quality, tip_quality
+from numba import njit
 
 __all__ = ["QualityParams", "height_quality", "joint_quality", "tip_quality"]
+
+
+@njit(cache=True, nogil=True)
+def joint_quality(theta: float, lo: float, hi: float, decay: float) -> float:
+    """1 at the range centre, linear to 0.5 at the bounds, 0.5·exp(-decay·excess) outside."""
+    half = 0.5 * (hi - lo)
+    d = abs(theta - 0.5 * (lo + hi))
+    if d <= half:
+        return 1.0 - 0.5 * d / half
+    return 0.5 * math.exp(-decay * (d - half))
+
+
+@njit(cache=True, nogil=True)
+def tip_quality(theta: float, lo: float, hi: float, decay: float) -> float:
+    """As :func:`joint_quality` but quadratic inside the range (the paper's fingertip rule)."""
+    half = 0.5 * (hi - lo)
+    d = abs(theta - 0.5 * (lo + hi))
+    if d <= half:
+        r = d / half
+        return 1.0 - 0.5 * r * r
+    return 0.5 * math.exp(-decay * (d - half))
+
+
+@njit(cache=True, nogil=True)
+def height_quality(allowed: float, desired: float, decay: float) -> float:
+    """1 when the allowed height reaches the desired one, exp(-decay·shortfall) otherwise."""
+    if allowed >= desired:
+        return 1.0
+    return math.exp(-decay * (desired - allowed))
 
 
 @dataclass(frozen=True)

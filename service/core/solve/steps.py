@@ -23,35 +23,17 @@ from service.core.hand.canonical import (
     FloatArray,
     HandArrays,
 )
-from service.core.kinematics.kernels import (
-    allowed_height,
-    height_quality,
-    joint_quality,
-    link_poses,
-    pose_scratch,
-    tip_quality,
-)
+from service.core.hand.roles import N_FINGERS, ON_FACE, OPPOSED, THUMB
+from service.core.kinematics.allowed_height import allowed_height
+from service.core.kinematics.tree import link_poses, pose_scratch
 from service.core.solve.ik import (
     BAD_INPUT,
-    CONT,
-    HALLOW,
-    INDEX_UNREACHABLE,
-    INLIM,
     LIMIT_TOL,
-    MIDDLE_UNREACHABLE,
     NO_WRIST_ORIENTATION,
     OK,
-    Q0,
-    QUAL,
-    REF,
-    RING_UNREACHABLE,
-    STATUS,
-    TANG,
+    ON_FACE_UNREACHABLE,
+    OPPOSED_UNREACHABLE,
     THUMB_UNREACHABLE,
-    TIPS,
-    WANG,
-    WPOS,
-    WROT,
     finger_on_face,
     flex_from_distance,
     flex_point,
@@ -60,6 +42,21 @@ from service.core.solve.ik import (
     wrist_angles,
     wrist_rotation,
 )
+from service.core.solve.layout import (
+    CONT,
+    HALLOW,
+    INLIM,
+    Q0,
+    QUAL,
+    REF,
+    STATUS,
+    TANG,
+    TIPS,
+    WANG,
+    WPOS,
+    WROT,
+)
+from service.core.solve.quality import height_quality, joint_quality, tip_quality
 
 
 @njit(cache=True, nogil=True)
@@ -85,12 +82,11 @@ def solve_one(
     out: FloatArray,
     rot: FloatArray,
     pos: FloatArray,
-    work: FloatArray,
 ) -> float:
     """Solve one configuration into ``out`` (Q0 + n,) and return its quality Q (0 if none).
 
-    ``decay`` (3,) holds the joint, fingertip and height decay rates; ``rot``/``pos``/``work``
-    are scratch arrays for the link poses.
+    ``decay`` (3,) holds the joint, fingertip and height decay rates; ``rot``/``pos`` are
+    scratch arrays for the link poses.
     """
     out[:] = 0.0
     out[REF : REF + 3] = tc
@@ -104,24 +100,24 @@ def solve_one(
     q[:] = hand.rest
     # (ii) middle finger: abduction at rest, equal flexion matching |P_M-S - P_T-C|
     v = np.empty(3)
-    v[0] = 0.5 * width + radius[2] - tc[0]
+    v[0] = 0.5 * width + radius[OPPOSED] - tc[0]
     v[1] = -tc[1]
     v[2] = -tc[2]
-    ok, phi = flex_from_distance(hand, 2, math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2))
+    ok, phi = flex_from_distance(hand, OPPOSED, math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2))
     if not ok:
-        _fail(out, MIDDLE_UNREACHABLE)
+        _fail(out, OPPOSED_UNREACHABLE)
         return 0.0
     set_flexion(
-        hand.finger_index[2, I_Q : I_Q + MAX_FLEX],
-        hand.fingers[2, F_SIGN : F_SIGN + MAX_FLEX],
-        hand.finger_index[2, I_COUNT],
+        hand.finger_index[OPPOSED, I_Q : I_Q + MAX_FLEX],
+        hand.fingers[OPPOSED, F_SIGN : F_SIGN + MAX_FLEX],
+        hand.finger_index[OPPOSED, I_COUNT],
         phi,
         phi,
         q,
     )
     # P_M-S in the root frame straight from the equal-flexion sum (no full FK needed yet)
     p_ms = np.empty(3)
-    flex_point(hand, 2, phi, p_ms)
+    flex_point(hand, OPPOSED, phi, p_ms)
     d_palm = np.empty(3)
     for i in range(3):
         d_palm[i] = p_ms[i] - tc_root[i]
@@ -144,7 +140,7 @@ def solve_one(
     out[WANG + 2] = 0.0
     # (iv) thumb: target in the reference joint's origin frame
     t_obj = np.empty(3)
-    t_obj[0] = -(0.5 * width + radius[0]) - wp[0]
+    t_obj[0] = -(0.5 * width + radius[THUMB]) - wp[0]
     t_obj[1] = -wp[1]
     t_obj[2] = -wp[2]
     t_joint = np.zeros(3)
@@ -156,14 +152,13 @@ def solve_one(
     if not thumb_ik(hand, t_joint, decay[0], q):
         _fail(out, THUMB_UNREACHABLE)
         return 0.0
-    # (vii) index and ring
-    if not finger_on_face(hand, 1, 0.5 * width + radius[1], wr, wp, q):
-        _fail(out, INDEX_UNREACHABLE)
-        return 0.0
-    if not finger_on_face(hand, 3, 0.5 * width + radius[3], wr, wp, q):
-        _fail(out, RING_UNREACHABLE)
-        return 0.0
-    link_poses(q, hand, rot, pos, work)
+    # (vii) the fingers beside the opposed one, on its face
+    for k in range(len(ON_FACE)):
+        f = ON_FACE[k]
+        if not finger_on_face(hand, f, 0.5 * width + radius[f], wr, wp, q):
+            _fail(out, ON_FACE_UNREACHABLE[k])
+            return 0.0
+    link_poses(q, hand.kin, rot, pos)
     return _score(height, width, hand, decay, out, rot, pos, wr, wp)
 
 
@@ -193,10 +188,10 @@ def _score(
             inside = False
     q_tips = 1.0
     n = np.empty(3)
-    for f in range(4):
+    for f in range(N_FINGERS):
         k = hand.finger_index[f, I_TIP]
         row = hand.fingers[f]
-        sign = 1.0 if f == 0 else -1.0  # contact normal: +x for the thumb, -x for the others
+        sign = 1.0 if f == THUMB else -1.0  # contact normal: +x for the thumb, -x for the others
         frame = row[F_TIP_FRAME : F_TIP_FRAME + 9]  # row-major 3x3
         for c in range(3):  # the normal on the pad, side and tip axis of the fingertip
             acc = 0.0
@@ -229,7 +224,7 @@ def _score(
         for i in range(3):
             out[TIPS + 3 * f + i] = n[i]
             out[CONT + 3 * f + i] = n[i] + (sign * row[F_TIP_RADIUS] if i == 0 else 0.0)
-    h_allow = allowed_height(hand, 0.5 * width, wr, wp, rot, pos)
+    h_allow = allowed_height(hand.kin, 0.5 * width, wr, wp, rot, pos)
     q_height = height_quality(h_allow, height, decay[2])
     out[HALLOW] = h_allow
     out[QUAL] = q_hand * q_tips * q_height
@@ -251,9 +246,9 @@ def solve_many(
     out: FloatArray,
 ) -> None:
     """Batch of :func:`solve_one`: (n,), (n,), (n, 3) → ``out`` (n, Q0 + joints)."""
-    rot, pos, work = pose_scratch(hand)
+    rot, pos = pose_scratch(hand.kin)
     for s in range(heights.shape[0]):
-        solve_one(heights[s], widths[s], tcs[s], hand, decay, out[s], rot, pos, work)
+        solve_one(heights[s], widths[s], tcs[s], hand, decay, out[s], rot, pos)
 
 
 __all__ = ["solve_many", "solve_one"]

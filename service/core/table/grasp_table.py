@@ -27,7 +27,7 @@ from service.core.postures.compute import (
 )
 from service.core.search.optimal import SearchParams, optimal_configurations
 from service.core.solve.configurations import Configurations, check_sizes
-from service.core.solve.ik import REF, row_size
+from service.core.solve.layout import REF, row_size
 from service.core.solve.quality import QualityParams
 from service.core.table.lookup import (
     TableArrays,
@@ -369,8 +369,8 @@ def climb_configuration(
     table: GraspTable, height: float, width: float, row: FloatArray
 ) -> FloatArray:
     """The first refinement of one size whose table row (:meth:`GraspTable.solve_one`) is
-    not valid: a short compiled climb from its P_T-C (≤ 120 solves; median 0.3 ms, at most
-    1 ms in ``bench/bench_table_query.py``); the row it ends on, valid or not."""
+    not valid: a short compiled climb from its P_T-C (≤ 120 solves; timed by
+    ``bench/bench_table_query.py``, docs/performance.md); the row it ends on, valid or not."""
     return _search_one(table, height, width, row, REFINE_SEARCH)
 
 
@@ -378,8 +378,8 @@ def search_configuration(
     table: GraspTable, height: float, width: float, row: FloatArray
 ) -> FloatArray:
     """The last refinement, where the climb did not reach validity: the full greedy search
-    from the table row's P_T-C (~1 ms from a table row, ~5 ms from step (i)'s start; run it
-    off a serving loop)."""
+    from the table row's P_T-C (shorter from a table row than from step (i)'s start, longer
+    than a climb: docs/performance.md; run it off a serving loop)."""
     return _search_one(table, height, width, row, SearchParams())
 
 

@@ -15,8 +15,9 @@ import numpy as np
 from numba import njit
 
 from service.core.hand.canonical import FloatArray, HandArrays
-from service.core.kinematics.kernels import pose_scratch
-from service.core.solve.ik import HALLOW, INLIM, NO_REGION, STATUS, is_valid
+from service.core.kinematics.tree import pose_scratch
+from service.core.solve.ik import NO_REGION, is_valid
+from service.core.solve.layout import HALLOW, INLIM, STATUS
 from service.core.solve.steps import solve_one
 
 EDGE_TOL = 1e-12  # m: grid ends computed from floats count as inside
@@ -145,7 +146,7 @@ def table_solve_many(
 ) -> None:
     """For each object: its region, P_T-C from the surfaces, the configuration into ``out``
     (n, Q0 + joints), the region index (-1: none, status NO_REGION) and validity."""
-    rot, pos, work = pose_scratch(hand)
+    rot, pos = pose_scratch(hand.kin)
     tc = np.empty(3)
     for s in range(heights.shape[0]):
         h = heights[s]
@@ -158,7 +159,7 @@ def table_solve_many(
             valid[s] = False
             continue
         surface_point(t, r, h, w, tc)
-        solve_one(h, w, tc, hand, decay, out[s], rot, pos, work)
+        solve_one(h, w, tc, hand, decay, out[s], rot, pos)
         regions[s] = t.region_index[r]
         valid[s] = is_valid(out[s, STATUS], out[s, INLIM], out[s, HALLOW], h)
 
@@ -182,10 +183,10 @@ def table_solve_one(
         return OUTSIDE_DOMAIN
     if r < 0:
         return NO_FITTED_REGION
-    rot, pos, work = pose_scratch(hand)
+    rot, pos = pose_scratch(hand.kin)
     tc = np.empty(3)
     surface_point(t, r, h, w, tc)
-    solve_one(h, w, tc, hand, decay, out, rot, pos, work)
+    solve_one(h, w, tc, hand, decay, out, rot, pos)
     return int(t.region_index[r])
 
 

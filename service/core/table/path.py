@@ -2,12 +2,13 @@
 ii–vii); where that row is not valid, the short climb from its P_T-C
 (``tables.REFINE_SEARCH``); and, for a valid row, its postures and approach.
 
-Why one call: from Python, the climb's wrapper alone cost about 0.2 ms (a batch search's
-set-up for one size) on top of its ~4 µs a solve, and each compiled entry costs a dispatch.
+Why one call: from Python, the climb's wrapper alone (a batch search's set-up for one size)
+cost many times its solves, and each compiled entry costs a dispatch.
 Why the table's arrays travel packed in a one-item ``numba.typed.List``: numba unboxes every
 array it is handed at every call, and the table, the hand's solver, kinematics and finger
-arrays are about 50 arrays (~25 µs a call on a slow machine, as much as the computation); a
-typed list is handed over as one object (~3-5 µs). ``bench/bench_http.py`` measures the route.
+arrays are about 50 arrays (on a slow machine as much per call as the computation); a typed
+list is handed over as one object, for a fraction of that. ``bench/bench_http.py`` measures the
+route (docs/performance.md).
 """
 
 from __future__ import annotations
@@ -18,12 +19,13 @@ import numpy as np
 from numba import njit
 from numba.typed import List
 
+from service.core.hand.arrays import KinematicArrays
 from service.core.hand.canonical import FloatArray, HandArrays
-from service.core.kinematics.kernels import pose_scratch
-from service.core.kinematics.tree import KinematicArrays
+from service.core.kinematics.tree import pose_scratch
 from service.core.postures.compute import FingerArrays, postures_one
 from service.core.search.greedy import search_one
-from service.core.solve.ik import HALLOW, INLIM, Q0, REF, STATUS, is_valid
+from service.core.solve.ik import is_valid
+from service.core.solve.layout import HALLOW, INLIM, Q0, REF, STATUS
 from service.core.table.lookup import TableArrays, table_solve_one
 
 # What table_solve_postures found for a size inside a region.
@@ -42,7 +44,7 @@ def pack(
 ) -> Any:
     """The arrays :func:`table_solve_postures` reads, as its one-item typed list. Made in
     compiled code, which numba caches: made from Python, a typed list of this type compiles
-    its methods in every process (2.6 s), cached they load in about 0.5 s."""
+    its methods in every process, which takes several times as long as loading them cached."""
     packed = List()
     packed.append((table, hand, decay, kinematics, fingers))
     return packed
@@ -70,7 +72,7 @@ def table_solve_postures(
     valid, the greedy climb (steps and evaluations as in ``SearchParams``) from its P_T-C
     into ``climbed``; then :func:`~service.core.postures.compute.postures_one` of the valid one
     under the execution parameters into ``postures``. ``out`` is the three one after the
-    other (row, climbed: ``ik.row_size(n)`` each; postures: ``postures_row_size(n)``).
+    other (row, climbed: ``layout.row_size(n)`` each; postures: ``postures_row_size(n)``).
     Returns (the lookup's code: a region index or a negative refusal, TABLE_ROW, CLIMBED or
     NOT_VALID). ``packed``: :func:`pack`'s list."""
     t, hand, decay, kin, fa = packed[0]
@@ -84,12 +86,12 @@ def table_solve_postures(
     found = TABLE_ROW
     answer = row
     if not _valid(row, h):
-        rot, pos, work = pose_scratch(hand)
+        rot, pos = pose_scratch(hand.kin)
         scratch = np.empty(Q0 + hand.limits.shape[0])
         start = row[REF : REF + 3].copy()
         search_one(
             h, w, start, hand, decay, first_step, last_step, max_evals, False, climbed,
-            scratch, rot, pos, work,
+            scratch, rot, pos,
         )  # fmt: skip
         if not _valid(climbed, h):
             return code, NOT_VALID
