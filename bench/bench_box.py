@@ -20,7 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import perf_record
 from bench_http import build_table
 
-from service.core.answer import answer_json
+from service.api.wire import answer_json
 from service.core.box.grasps import Box, BoxRefusal, Support, box_grasps
 from service.core.grasp import table_grasp
 from service.core.kinematics.tree import collision_geometry
@@ -54,9 +54,9 @@ def plot(table: GraspTable, path: str) -> None:
         ax = fig.add_subplot(1, len(result), n, projection="3d")
         _box_edges(ax, EXAMPLE, "tab:cyan")
         a = c.answer
-        wrist = Rotation.from_quat(a["wrist"]["orientation"]).as_matrix()
+        wrist = Rotation.from_quat(a.wrist.orientation).as_matrix()
         geometry = collision_geometry(
-            table.model, a["joints"]["position"], wrist, a["wrist"]["position"]
+            table.model, a.joints.position, wrist, a.wrist.position
         )
         for centre, rot, half in zip(
             geometry.box_centre, geometry.box_rot, geometry.box_half, strict=True

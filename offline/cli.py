@@ -7,6 +7,7 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
+from dataclasses import asdict
 from typing import Any
 
 from offline.cli_defaults import default_hand
@@ -44,7 +45,9 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         return 2
     result = optimal_configurations(model, [args.height], [args.width], QualityParams())
     # A plain dict: the CLI adds "search", which the /grasp answer's schema does not have.
-    answer: dict[str, Any] = dict(grasp_answers(model, result.configurations, method="optimal")[0])
+    answer: dict[str, Any] = asdict(
+        grasp_answers(model, result.configurations, method="optimal")[0]
+    )
     answer["search"] = {
         "evaluations": int(result.evaluations[0]),
         "final_step": float(result.final_step[0]),

@@ -48,8 +48,7 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from service.core.hand.canonical import joint_order
-from service.core.hand.model import HandModel, JointSpec
+from service.core.hand.model import HandModel, JointSpec, joint_order
 
 LINK_DENSITY = 1500.0  # kg/m³ over the collision boxes and fingertip spheres (~1.2 kg a hand)
 JOINT_ARMATURE = 0.002  # kg·m²: reflected rotor inertia of a small geared servo

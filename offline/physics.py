@@ -41,8 +41,8 @@ from offline.mjcf import (
     hand_spec,
 )
 from offline.workers import build_pool, stop
-from service.core.hand.canonical import joint_order
-from service.core.hand.model import HandModel
+from service.core.answer import GraspAnswer
+from service.core.hand.model import HandModel, joint_order
 from service.core.hand.roles import FINGER_ROLES
 
 Vec3 = tuple[float, float, float]
@@ -117,15 +117,17 @@ class GraspInputs:
     @classmethod
     def from_answer(
         cls,
-        answer: Mapping[str, Any],
+        answer: GraspAnswer | Mapping[str, Any],
         *,
         squeeze: Sequence[float] | None = None,
         stiffness: float | None = None,
         region: int | None = None,
     ) -> GraspInputs:
-        """From a ``GraspAnswer`` in the object frame; ``squeeze``/``stiffness`` default to
-        the answer's own (``postures.squeeze``, ``execution.stiffness``), ``region`` to the
-        answer's."""
+        """From an answer in the object frame (the core's, or its JSON); ``squeeze`` and
+        ``stiffness`` default to the answer's own (``postures.squeeze``,
+        ``execution.stiffness``), ``region`` to the answer's."""
+        if isinstance(answer, GraspAnswer):
+            answer = asdict(answer)
         if answer["wrist"]["frame"] != "object":
             raise ValueError("the physics check needs an answer in the object frame")
         if squeeze is None:

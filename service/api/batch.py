@@ -18,6 +18,7 @@ from service.api.errors import ApiError, ErrorBody, item_error
 from service.api.query import execution_of, pose_of, refused, resolve_hand
 from service.api.schemas import BATCH_RESULTS, BatchResult, GraspBatchRequest, GraspRequest
 from service.api.served import ServedTable
+from service.api.wire import answer_json
 from service.core.grasp import Refusal, table_grasps
 
 # A result as (item index, status, its JSON by the BatchResult schema). Each answer is
@@ -56,7 +57,8 @@ def grasp_table_batch(
         if isinstance(result, Refusal):
             out.append(_fail(index, refused(result)))
         else:
-            out.append(_result({"index": index, "status": 200, "answer": result, "error": None}))
+            item = {"index": index, "status": 200, "answer": result, "error": None}
+            out.append((index, 200, answer_json(item)))  # BatchResult's keys, in its order
     return out
 
 

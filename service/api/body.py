@@ -13,15 +13,14 @@ document the routes; tests check the bytes are the schema's).
 
 from __future__ import annotations
 
-from typing import TypeVar
+from typing import Any, TypeVar
 
-import orjson
 from pydantic import BaseModel, ValidationError
 from starlette.requests import Request
 from starlette.responses import Response
 
 from service.api.errors import NOT_JSON, ApiError, validation_failure
-from service.api.schemas import BoxGraspResponse
+from service.api.wire import answer_json
 from service.core.answer import GraspAnswer
 
 Body = TypeVar("Body", bound=BaseModel)
@@ -56,9 +55,7 @@ async def read_body(request: Request, model: type[Body]) -> Body:
     return parse_json_body(model, await request.body(), request.headers.get("content-type"))
 
 
-def json_response(content: GraspAnswer | BoxGraspResponse) -> Response:
-    """``content`` as the 200 answer (non-finite floats as null, as JSON has none): the bytes
-    :func:`service.core.answer.answer_json` writes for an answer, by the same orjson call."""
-    return Response(
-        orjson.dumps(content, option=orjson.OPT_SERIALIZE_NUMPY), media_type="application/json"
-    )
+def json_response(content: GraspAnswer | dict[str, Any]) -> Response:
+    """``content`` (a grasp answer, or ``POST /grasp/box``'s answer holding some) as the 200
+    answer, written by :func:`service.api.wire.answer_json`."""
+    return Response(answer_json(content), media_type="application/json")

@@ -16,7 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, WithJsonSchema, 
 from typing_extensions import TypedDict
 
 from service.api.errors import ErrorBody
-from service.core.answer import GraspAnswer
+from service.api.wire import GraspAnswer
 
 # A quaternion whose norm is off by more than this is refused rather than normalised: 1e-3
 # passes float32 round-off and 4-decimal quaternions, and catches a wrong order or a typo.

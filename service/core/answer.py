@@ -1,22 +1,18 @@
-"""The ``/grasp`` answer: its schema and the one function that builds it from a solver row.
+"""A grasp's answer, or the refusal of a size, made from one solver row.
 
-Shared by the HTTP service and ``python -m offline solve`` so both speak one format. The schema
-is a set of ``TypedDict``s: mypy checks that :func:`answer_from_row` builds exactly this shape,
-FastAPI documents it as the routes' ``response_model``, and tests validate answers against it
-(:data:`ANSWER`); a ``BaseModel`` would cost a validation of our own output per answer, a
-sizeable share of a request. Built with plain Python floats, without numpy or scipy objects (a
-scipy ``Rotation`` alone costs a sizeable share too); tests check it against scipy and numpy.
+The core answers every question (:mod:`service.core.grasp`) with these plain dataclasses;
+the HTTP layer writes them as JSON (:mod:`service.api.wire`, which holds the wire schema and
+its serialiser) and ``python -m offline solve`` prints the same. Their fields are the answer's
+keys, in its order. Built with plain Python floats, without numpy or scipy objects, which cost
+more to make and to write per answer; the rotation conversions are
+:mod:`service.core.kinematics.rotations`'.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Annotated, Literal, cast
-
-import orjson
-from pydantic import ConfigDict, Field, TypeAdapter, with_config
-from typing_extensions import TypedDict
+from typing import Literal
 
 from service.core.hand.model import Execution, HandModel
 from service.core.hand.roles import FINGER_ROLES, N_FINGERS
@@ -32,161 +28,122 @@ from service.core.solve.configurations import STATUS_TEXT, Configurations
 HEIGHT_TOL = ik.HEIGHT_TOL  # as in Configurations.valid and the compiled table path
 
 
-Vector3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+@dataclass(slots=True)
+class Wrist:
+    """The pose of the hand's root link (its URDF name ``link``) in ``frame``."""
 
-
-class Wrist(TypedDict):
-    position: Vector3
-    orientation: Annotated[list[float], Field(description="unit quaternion [x, y, z, w]")]
+    position: list[float]
+    orientation: list[float]  # unit quaternion [x, y, z, w]
     frame: Literal["object", "world"]
-    link: Annotated[str, Field(description="the URDF link the pose is of (the hand's root)")]
+    link: str
 
 
-class JointState(TypedDict):
+@dataclass(slots=True)
+class JointState:
     """As ``sensor_msgs/JointState``: names and positions (rad) in the same order."""
 
     name: list[str]
     position: list[float]
 
 
-class WristAngles(TypedDict):
+@dataclass(slots=True)
+class WristAngles:
     theta_h4: float
     theta_h5: float
     theta_h6: float
 
 
-class TipAngles(TypedDict):
+@dataclass(slots=True)
+class TipAngles:
     theta_11: float
     theta_12: float
 
 
-class Fingertips(TypedDict):
-    thumb: TipAngles
-    index: TipAngles
-    middle: TipAngles
-    ring: TipAngles
-
-
-class VirtualJoints(TypedDict):
+@dataclass(slots=True)
+class VirtualJoints:
     wrist: WristAngles
-    fingertips: Fingertips
+    fingertips: dict[str, TipAngles]  # by finger role, in FINGER_ROLES order
 
 
-class Contact(TypedDict):
-    point: Vector3
-    fingertip_centre: Vector3
+@dataclass(slots=True)
+class Contact:
+    point: list[float]
+    fingertip_centre: list[float]
 
 
-class Contacts(TypedDict):
-    thumb: Contact
-    index: Contact
-    middle: Contact
-    ring: Contact
-
-
-class Quality(TypedDict):
-    q: Annotated[float, Field(description="the paper's Q = Q_H · Q_F · Q_h, in [0, 1]")]
+@dataclass(slots=True)
+class Quality:
+    q: float  # the paper's Q = Q_H · Q_F · Q_h
     hand: float
     fingertips: float
     height: float
 
 
-class PostureSet(TypedDict):
+@dataclass(slots=True)
+class PostureSet:
     """The three postures of an executable grasp, each over the hand's actuated joints."""
 
-    pregrasp: Annotated[
-        JointState,
-        Field(description="open: each grasping finger's flexion turned back until its "
-              "fingertip is the clearance off its face and the finger clear of the object"),
-    ]  # fmt: skip
-    grasp: Annotated[JointState, Field(description="the contact posture (= joints)")]
-    squeeze: Annotated[
-        JointState,
-        Field(description="the posture to command: grasp + Jᵀf/k per finger, so that a "
-              "position-controlled hand presses with the force at each fingertip"),
-    ]  # fmt: skip
+    pregrasp: JointState
+    grasp: JointState
+    squeeze: JointState
 
 
-class Approach(TypedDict):
-    """As ``moveit_msgs/Grasp.pre_grasp_approach``: move the wrist from ``pregrasp_wrist``
-    along ``direction`` by ``desired_distance`` (at least ``min_distance``) to the grasp."""
+@dataclass(slots=True)
+class Approach:
+    """As ``moveit_msgs/Grasp.pre_grasp_approach``."""
 
-    direction: Annotated[Vector3, Field(description="unit vector, the answer's frame")]
-    desired_distance: Annotated[
-        float, Field(description="m: from where the whole hand is the clearance above the top")
-    ]
-    min_distance: Annotated[
-        float, Field(description="m: from where the hand's lowest point is at the top")
-    ]
+    direction: list[float]
+    desired_distance: float
+    min_distance: float
     pregrasp_wrist: Wrist
 
 
-class ExecutionUsed(TypedDict):
-    """The execution parameters this answer was made with (the request's or the hand's)."""
+@dataclass(slots=True)
+class ExecutionUsed:
+    """The execution parameters an answer was made with, and what they reached."""
 
-    clearance: Annotated[float, Field(description="m, asked of the pre-grasp")]
-    force: Annotated[float, Field(description="N per finger; the thumb opposes their sum")]
-    stiffness: Annotated[float, Field(description="N·m/rad of the joint position control")]
-    pregrasp_clearance: Annotated[
-        float, Field(description="m reached (less than asked where a joint limit stops it)")
-    ]
-    squeeze_clamped: Annotated[
-        bool, Field(description="a squeeze joint was held at its limit: less force there")
-    ]
+    clearance: float
+    force: float
+    stiffness: float
+    pregrasp_clearance: float
+    squeeze_clamped: bool
 
 
-class PhysicsSummary(TypedDict):
-    """How the build's sampled grasps of the answer's region held in MuJoCo."""
+@dataclass(frozen=True, slots=True)
+class PhysicsSummary:
+    """How the build's sampled grasps of a region held in MuJoCo (one per region, shared by
+    its answers)."""
 
-    held_fraction: Annotated[
-        float, Field(description="sampled grasps held in all six directions, 0 to 1")
-    ]
-    directions: Annotated[
-        dict[str, float], Field(description="per gravity direction (+x ... -z of O)")
-    ]
+    held_fraction: float
+    directions: dict[str, float]
     samples: int
 
 
-@with_config(ConfigDict(ser_json_inf_nan="null"))  # JSON has no NaN; an unsolved row has some
-class GraspAnswer(TypedDict):
+@dataclass(slots=True)
+class GraspAnswer:
+    """One grasp: the fields, in the order, of the ``/grasp`` answer (see
+    :mod:`service.api.wire`, which writes it)."""
+
     hand: str
-    table_version: Annotated[
-        int | None,
-        Field(description="the table set answered from (optimal: the one its search also "
-              "started from), null without one"),
-    ]  # fmt: skip
+    table_version: int | None
     region: int | None
     method: Literal["table", "optimal"]
     height: float
     width: float
     wrist: Wrist
-    reference_point: Annotated[Vector3, Field(description="P_T-C, in the wrist's frame")]
+    reference_point: list[float]
     joints: JointState
     postures: PostureSet
     approach: Approach
     execution: ExecutionUsed
-    physics: Annotated[
-        PhysicsSummary | None,
-        Field(description="null: the table set's region was not checked (or method optimal)"),
-    ]
+    physics: PhysicsSummary | None
     virtual_joints: VirtualJoints
-    contacts: Contacts
+    contacts: dict[str, Contact]  # by finger role, in FINGER_ROLES order
     quality: Quality
     allowed_height: float
     within_limits: bool
     valid: bool
     status: str
-
-
-ANSWER: TypeAdapter[GraspAnswer] = TypeAdapter(GraspAnswer)
-
-
-def answer_json(answer: GraspAnswer) -> bytes:
-    """The answer as JSON (non-finite floats as null, as JSON has none), by orjson: the
-    answer is plain dicts, lists, floats and strings of the schema above, which orjson writes
-    in half the time of :data:`ANSWER`'s serialiser (``tests/api/test_grasp.py`` checks
-    that the two write the same bytes)."""
-    return orjson.dumps(answer, option=orjson.OPT_SERIALIZE_NUMPY)
 
 
 @dataclass(frozen=True, slots=True)
@@ -270,75 +227,52 @@ def answer_from_row(
         pre_pos = world_from_object.apply(pre_pos)
         direction = world_from_object.rotate_vector(direction)
         frame = "world"
-    ta = layout.TIP_ANGLES.of(row)
     status = int(row[layout.STATUS])
     orientation = quaternion_from_matrix(rot)
-    return {
-        "hand": hand,
-        "table_version": table_version,
-        "region": region,
-        "method": method,
-        "height": height,
-        "width": width,
-        "wrist": {"position": pos, "orientation": orientation, "frame": frame, "link": root_link},
-        "reference_point": ref,
-        "joints": {"name": joint_names, "position": postures.grasp},
-        "postures": {
-            "pregrasp": {"name": joint_names, "position": postures.pregrasp},
-            "grasp": {"name": joint_names, "position": postures.grasp},
-            "squeeze": {"name": joint_names, "position": postures.squeeze},
-        },
-        "approach": {
-            "direction": direction,
-            "desired_distance": postures.desired_distance,
-            "min_distance": postures.min_distance,
-            "pregrasp_wrist": {
-                "position": pre_pos,
-                "orientation": orientation,
-                "frame": frame,
-                "link": root_link,
-            },
-        },
-        "execution": {
-            "clearance": execution.clearance,
-            "force": execution.force,
-            "stiffness": execution.stiffness,
-            "pregrasp_clearance": postures.clearance,
-            "squeeze_clamped": postures.squeeze_clamped,
-        },
-        "physics": physics,
-        "virtual_joints": {
-            "wrist": {
-                "theta_h4": layout.WRIST_ANGLES.at(row, 0),
-                "theta_h5": layout.WRIST_ANGLES.at(row, 1),
-                "theta_h6": layout.WRIST_ANGLES.at(row, 2),
-            },
-            "fingertips": cast(
-                Fingertips,
-                {
-                    role: {"theta_11": ta[2 * f], "theta_12": ta[2 * f + 1]}
-                    for f, role in enumerate(FINGER_ROLES)
-                },
-            ),
-        },
-        "contacts": cast(
-            Contacts,
+    wrist = Wrist(pos, orientation, frame, root_link)
+    return GraspAnswer(
+        hand=hand,
+        table_version=table_version,
+        region=region,
+        method=method,
+        height=height,
+        width=width,
+        wrist=wrist,
+        reference_point=ref,
+        joints=JointState(joint_names, postures.grasp),
+        postures=PostureSet(
+            JointState(joint_names, postures.pregrasp),
+            JointState(joint_names, postures.grasp),
+            JointState(joint_names, postures.squeeze),
+        ),
+        approach=Approach(
+            direction,
+            postures.desired_distance,
+            postures.min_distance,
+            Wrist(pre_pos, orientation, frame, root_link),
+        ),
+        execution=ExecutionUsed(
+            execution.clearance,
+            execution.force,
+            execution.stiffness,
+            postures.clearance,
+            postures.squeeze_clamped,
+        ),
+        physics=physics,
+        virtual_joints=VirtualJoints(
+            WristAngles(*layout.WRIST_ANGLES.of(row)),
             {
-                role: {"point": contacts[f], "fingertip_centre": tips[f]}
+                role: TipAngles(*layout.TIP_ANGLES.finger(row, f))
                 for f, role in enumerate(FINGER_ROLES)
             },
         ),
-        "quality": {
-            "q": layout.QUALITY.at(row, 0),
-            "hand": layout.QUALITY.at(row, 1),
-            "fingertips": layout.QUALITY.at(row, 2),
-            "height": layout.QUALITY.at(row, 3),
-        },
-        "allowed_height": row[layout.HALLOW],
-        "within_limits": row[layout.INLIM] > 0.5,
-        "valid": row_valid(row, height),
-        "status": STATUS_TEXT.get(status, f"status {status}"),
-    }
+        contacts={role: Contact(contacts[f], tips[f]) for f, role in enumerate(FINGER_ROLES)},
+        quality=Quality(*layout.QUALITY.of(row)),
+        allowed_height=row[layout.HALLOW],
+        within_limits=row[layout.INLIM] > 0.5,
+        valid=row_valid(row, height),
+        status=STATUS_TEXT.get(status, f"status {status}"),
+    )
 
 
 def grasp_answers(

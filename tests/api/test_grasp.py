@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from dataclasses import asdict
 from typing import Any
 
 import numpy as np
@@ -15,7 +16,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from service.api.served import Lookup, ServedTable
-from service.core.answer import Pose, grasp_answers, row_valid
+from service.core.answer import GraspAnswer, Pose, grasp_answers, row_valid
 from service.core.hand.canonical import arrays_for
 from service.core.hand.model import load_hand
 from service.core.hand.roles import FINGER_ROLES
@@ -219,7 +220,7 @@ def test_answer_builder_matches_numpy_and_scipy(mini_table: GraspTable) -> None:
             model, configs, method="table", table_version=3, regions=[2] * 30,
             world_from_object=pose,
         )  # fmt: skip
-        for k, got in enumerate(answers):
+        for k, got in enumerate(map(asdict, answers)):
             rot = m[:3, :3] @ configs.wrist_rotation[k]
             quat = Rotation.from_matrix(rot).as_quat()
             q_got = np.array(got["wrist"]["orientation"])
@@ -439,7 +440,7 @@ def test_one_call_table_path_equals_its_steps(
 def test_answer_json_follows_the_schema(mini_table: GraspTable) -> None:
     """orjson writes the bytes the schema's own serialiser writes, and a solved answer's
     validate against the schema; an unsolved row's NaN postures are null in both."""
-    from service.core.answer import ANSWER, answer_json
+    from service.api.wire import ANSWER, answer_json
     from service.core.grasp import table_grasp
 
     heights, widths = random_sizes(20, seed=6, table=mini_table)
@@ -450,14 +451,15 @@ def test_answer_json_follows_the_schema(mini_table: GraspTable) -> None:
         pose = Pose.from_position_quaternion(world["position"], world["orientation"])
         for p in (None, pose):
             answer = table_grasp(mini_table, h, w, pose=p)
-            if isinstance(answer, dict):
+            if isinstance(answer, GraspAnswer):
                 answers.append(answer)
     unsolved = solve_configurations(HAND, [0.5], [0.5], np.zeros((1, 3)))
     answers += grasp_answers(MODEL, unsolved, method="table")
-    assert len(answers) >= 20 and np.isnan(answers[-1]["postures"]["pregrasp"]["position"][0])
+    assert len(answers) >= 20 and np.isnan(answers[-1].postures.pregrasp.position[0])
     for answer in answers:
         data = answer_json(answer)
-        assert data == ANSWER.dump_json(answer)  # the same bytes: key order, number formats
-        if answer["valid"]:
+        # the same bytes as the schema's serialiser of the same answer: key order, numbers
+        assert data == ANSWER.dump_json(asdict(answer))  # type: ignore[arg-type]
+        if answer.valid:
             ANSWER.validate_json(data, strict=True)
     assert json.loads(answer_json(answers[-1]))["postures"]["pregrasp"]["position"][0] is None

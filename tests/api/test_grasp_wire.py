@@ -19,7 +19,7 @@ from scipy.spatial.transform import Rotation
 
 from service.api import deps
 from service.api.schemas import BoxGraspResponse
-from service.core.answer import ANSWER
+from service.api.wire import ANSWER
 
 ROUTERS = Path(deps.__file__).with_name("routers")
 BOX_ANSWER: TypeAdapter[BoxGraspResponse] = TypeAdapter(BoxGraspResponse)

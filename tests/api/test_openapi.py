@@ -10,7 +10,7 @@ from pydantic import TypeAdapter
 from service.api.app import create_app
 from service.api.errors import ErrorBody, ErrorCode
 from service.api.schemas import GraspBatchRequest, GraspBatchResponse, GraspRequest
-from service.core.answer import GraspAnswer
+from service.api.wire import GraspAnswer
 from tests.api.conftest import make_settings
 
 

@@ -214,7 +214,7 @@ def test_the_arrays_are_cached_on_the_model_object(model: HandModel) -> None:
 def test_bad_input_is_refused(model: HandModel) -> None:
     with pytest.raises(ValueError, match="16 angles"):
         forward_kinematics(model, np.zeros(3))
-    with pytest.raises(ValueError, match="batch"):
-        forward_kinematics(model, np.zeros((2, 16)))
+    with pytest.raises(ValueError, match="16 angles"):
+        forward_kinematics(model, np.zeros((2, 15)))
     with pytest.raises(KeyError, match="no link"):
         kinematics_for(model).link("no_such_link")

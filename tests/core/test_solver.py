@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from typing import Any, cast
 
 import numpy as np
@@ -206,8 +206,9 @@ def test_the_answer_through_the_urdf(solved: Solved) -> None:
     h, w = solved.configs.heights[s], solved.configs.widths[s]
     world = Rotation.from_euler("xyz", [0.3, -0.2, 1.1])
     pose = Pose.from_position_quaternion([0.4, -0.1, 0.7], world.as_quat().tolist())
-    answer = optimal_grasp(hand.model, None, h, w, QualityParams(), pose=pose)
-    assert not isinstance(answer, Refusal), answer
+    found = optimal_grasp(hand.model, None, h, w, QualityParams(), pose=pose)
+    assert not isinstance(found, Refusal), found
+    answer = asdict(found)
     assert answer["valid"] and answer["within_limits"] and answer["method"] == "optimal"
     assert answer["wrist"]["frame"] == "world" and answer["wrist"]["link"] == hand.fk.root
     names, positions = answer["joints"]["name"], answer["joints"]["position"]

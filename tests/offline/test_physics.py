@@ -9,6 +9,7 @@ MuJoCo's own Jacobian (``mj_jac``) with the same definition.
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import asdict
 from functools import cache
 from typing import Any
 
@@ -43,8 +44,8 @@ def answer(hand: str, height: float, width: float) -> dict[str, Any]:
     """The service's optimal answer in O, with its postures."""
     found = optimal_grasp(load_hand(hand), None, height, width, QualityParams())
     assert not isinstance(found, Refusal), found
-    assert found["valid"]
-    return dict(found)
+    assert found.valid
+    return asdict(found)
 
 
 def inputs(hand: str, height: float = SIZE[0], width: float = SIZE[1]) -> GraspInputs:

@@ -3,6 +3,8 @@ full answer in the caller's world frame (:mod:`service.core.box.grasps`)."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from fastapi import APIRouter, Request
 from starlette.responses import Response
@@ -55,7 +57,7 @@ async def grasp_box(request: Request, state: StateDep) -> Response:
     return json_response(_ranked(table, result))
 
 
-def _ranked(table: GraspTable, result: list[BoxGrasp]) -> BoxGraspResponse:
+def _ranked(table: GraspTable, result: list[BoxGrasp]) -> dict[str, Any]:
     """The answer, in the schema's field order (as FastAPI's ``response_model`` wrote it)."""
     return {
         "hand": table.hand,
@@ -72,7 +74,7 @@ def _ranked(table: GraspTable, result: list[BoxGrasp]) -> BoxGraspResponse:
                 },
                 "depth": c.depth,
                 "width": c.width,
-                "q": c.answer["quality"]["q"],
+                "q": c.answer.quality.q,
                 "support_clearance": c.support_clearance,
                 "answer": c.answer,
             }

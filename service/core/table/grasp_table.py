@@ -117,11 +117,11 @@ class GraspTable:
         # What every answer quotes of the physics, read out of the summary once.
         checked = (self.physics or {}).get("execution")
         regions: dict[int, PhysicsSummary] = {
-            int(region): {
-                "held_fraction": float(part["held_fraction"]),
-                "directions": {k: float(v) for k, v in part["directions"].items()},
-                "samples": int(part["n"]),
-            }
+            int(region): PhysicsSummary(
+                held_fraction=float(part["held_fraction"]),
+                directions={k: float(v) for k, v in part["directions"].items()},
+                samples=int(part["n"]),
+            )
             for region, part in (self.physics or {}).get("regions", {}).items()
             if part.get("n")
         }
