@@ -55,9 +55,7 @@ def plot(table: GraspTable, path: str) -> None:
         _box_edges(ax, EXAMPLE, "tab:cyan")
         a = c.answer
         wrist = Rotation.from_quat(a.wrist.orientation).as_matrix()
-        geometry = collision_geometry(
-            table.model, a.joints.position, wrist, a.wrist.position
-        )
+        geometry = collision_geometry(table.model, a.joints.position, wrist, a.wrist.position)
         for centre, rot, half in zip(
             geometry.box_centre, geometry.box_rot, geometry.box_half, strict=True
         ):

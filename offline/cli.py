@@ -7,13 +7,13 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
-from dataclasses import asdict
 from typing import Any
 
 from offline.cli_defaults import default_hand
 from offline.cli_hands import add_hand_commands
 from offline.cli_tables import add_table_commands
 from offline.extras import MissingExtra, require_figures
+from service.api.wire import to_wire
 from service.core.answer import grasp_answers
 from service.core.hand.model import HandModel, available_hands, load_hand
 from service.core.search.optimal import optimal_configurations
@@ -45,9 +45,8 @@ def _cmd_solve(args: argparse.Namespace) -> int:
         return 2
     result = optimal_configurations(model, [args.height], [args.width], QualityParams())
     # A plain dict: the CLI adds "search", which the /grasp answer's schema does not have.
-    answer: dict[str, Any] = asdict(
-        grasp_answers(model, result.configurations, method="optimal")[0]
-    )
+    found = grasp_answers(model, result.configurations, method="optimal")[0]
+    answer: dict[str, Any] = dict(to_wire(found))
     answer["search"] = {
         "evaluations": int(result.evaluations[0]),
         "final_step": float(result.final_step[0]),

@@ -2,7 +2,7 @@
 
 ``hand import URDF --mapping FILE [--name NAME]`` reads the pair as the solver will
 (``service.core.hand.mapping.hand_from_files``), derives the solver's canonical frames from it
-and checks it with ``service.core.hand.graspable.check_graspable`` (the kinematics must fit the
+and checks it with ``service.core.search.graspable.check_graspable`` (the kinematics must fit the
 paper's grasp and the thumb must oppose the middle finger at some width), and only then
 stores the hand with both texts, in one transaction. Any error is one line on stderr naming
 the file and the element at fault, exit code 2, and nothing is stored. ``hand export NAME`` writes
@@ -76,8 +76,8 @@ def checked_hand(
 ) -> tuple[HandModel, str, str]:
     """The model of a URDF and mapping pair (named ``name`` if given) and the two texts to
     store; ``CommandError`` naming the file and element of the first problem."""
-    from service.core.hand.graspable import check_graspable
     from service.core.hand.mapping import HandImportError, hand_from_files
+    from service.core.search.graspable import check_graspable
 
     urdf, mapping = _read(urdf_path), _read(mapping_path)
     try:

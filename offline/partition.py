@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from offline.sweep import SweepResult
-from service.core.hand.canonical import HandArrays
+from service.core.hand.arrays import HandArrays
 from service.core.hand.model import HandModel
 from service.core.solve import layout
 from service.core.solve.configurations import solve_configurations

@@ -41,6 +41,7 @@ from offline.mjcf import (
     hand_spec,
 )
 from offline.workers import build_pool, stop
+from service.api.wire import to_wire
 from service.core.answer import GraspAnswer
 from service.core.hand.model import HandModel, joint_order
 from service.core.hand.roles import FINGER_ROLES
@@ -110,7 +111,7 @@ class GraspInputs:
     joint_names: tuple[str, ...]
     grasp: tuple[float, ...]
     squeeze: tuple[float, ...]
-    contacts: tuple[Vec3, Vec3, Vec3, Vec3]
+    contacts: tuple[Vec3, ...]  # per finger, FINGER_ROLES order
     stiffness: float
     region: int | None = None
 
@@ -126,29 +127,28 @@ class GraspInputs:
         """From an answer in the object frame (the core's, or its JSON); ``squeeze`` and
         ``stiffness`` default to the answer's own (``postures.squeeze``,
         ``execution.stiffness``), ``region`` to the answer's."""
-        if isinstance(answer, GraspAnswer):
-            answer = asdict(answer)
-        if answer["wrist"]["frame"] != "object":
+        wire: Mapping[str, Any] = to_wire(answer) if isinstance(answer, GraspAnswer) else answer
+        if wire["wrist"]["frame"] != "object":
             raise ValueError("the physics check needs an answer in the object frame")
         if squeeze is None:
-            squeeze = answer["postures"]["squeeze"]["position"]
+            squeeze = wire["postures"]["squeeze"]["position"]
         if stiffness is None:
-            stiffness = answer["execution"]["stiffness"]
-        names = tuple(answer["joints"]["name"])
-        grasp = tuple(float(v) for v in answer["joints"]["position"])
+            stiffness = wire["execution"]["stiffness"]
+        names = tuple(wire["joints"]["name"])
+        grasp = tuple(float(v) for v in wire["joints"]["position"])
         if len(squeeze) != len(names):
             raise ValueError(f"squeeze has {len(squeeze)} joints, the answer {len(names)}")
         return cls(
-            height=float(answer["height"]),
-            width=float(answer["width"]),
-            wrist_pos=_vec3(answer["wrist"]["position"]),
-            wrist_quat=_quat(answer["wrist"]["orientation"]),
+            height=float(wire["height"]),
+            width=float(wire["width"]),
+            wrist_pos=_vec3(wire["wrist"]["position"]),
+            wrist_quat=_quat(wire["wrist"]["orientation"]),
             joint_names=names,
             grasp=grasp,
             squeeze=tuple(float(v) for v in squeeze),
-            contacts=tuple(_vec3(answer["contacts"][r]["point"]) for r in FINGER_ROLES),  # type: ignore[arg-type]
+            contacts=tuple(_vec3(wire["contacts"][r]["point"]) for r in FINGER_ROLES),
             stiffness=float(stiffness),
-            region=answer.get("region") if region is None else int(region),
+            region=wire.get("region") if region is None else int(region),
         )
 
     def scene(self, params: PhysicsParams) -> SceneSpec:

@@ -225,6 +225,7 @@ class HandSummary(BaseModel):
     joints: list[str] = Field(description="the actuated joints, in the order of every answer")
     fingertips: dict[str, FingertipOut] = Field(description="per role: thumb, index, middle, ring")
     shipped: bool = Field(description="shipped with the service; false: imported")
+    default: bool = Field(description="the hand of requests that name none (GRASP_DEFAULT_HAND)")
     active_table_version: int | None = Field(description="the table set served; null: none")
 
 
@@ -286,6 +287,7 @@ class HandDetail(BaseModel):
     execution: ExecutionDefaults = Field(description="defaults of a request's execution")
     source: dict[str, str]
     shipped: bool = Field(description="shipped with the service; false: imported")
+    default: bool = Field(description="the hand of requests that name none (GRASP_DEFAULT_HAND)")
     active_table_version: int | None = Field(description="the table set served; null: none")
 
 

@@ -22,7 +22,8 @@ from functools import lru_cache
 
 from sqlalchemy.orm import Session
 
-from service.core.hand.canonical import HandArrays, arrays_for_model
+from service.core.hand.arrays import HandArrays
+from service.core.hand.canonical import arrays_for_model
 from service.core.hand.model import HandModel, available_hands, load_hand
 from service.core.solve.quality import QualityParams
 from service.core.table.grasp_table import GraspTable, Location

@@ -1,7 +1,8 @@
 """The grasp answer on the wire: its JSON schema and the one serialiser of grasp answers.
 
-The core answers with plain dataclasses (:mod:`service.core.answer`) whose fields are the
-answer's keys in order; orjson writes them as they are (:func:`answer_json`). The schema below
+The core answers with one plain dataclass (:class:`service.core.answer.GraspAnswer`);
+:func:`to_wire` lays it out as the answer's JSON object and :func:`answer_json` writes it
+(orjson). The schema below
 is the same answer as ``TypedDict``s: FastAPI documents it as the routes' ``response_model``
 (the OpenAPI document), and tests validate the bytes written against it (:data:`ANSWER`). A
 ``BaseModel`` would validate our own output at every answer, which costs a sizeable share of a
@@ -15,6 +16,9 @@ from typing import Annotated, Any, Literal
 import orjson
 from pydantic import ConfigDict, Field, TypeAdapter, with_config
 from typing_extensions import TypedDict
+
+from service.core.answer import GraspAnswer as CoreAnswer
+from service.core.hand.roles import FINGER_ROLES
 
 Vector3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 
@@ -165,9 +169,89 @@ class GraspAnswer(TypedDict):
 ANSWER: TypeAdapter[GraspAnswer] = TypeAdapter(GraspAnswer)
 
 
+def to_wire(a: CoreAnswer) -> GraspAnswer:
+    """The core's answer in the schema's layout (keys in its order)."""
+    wrist: Wrist = {
+        "position": a.wrist_position,
+        "orientation": a.wrist_orientation,
+        "frame": a.frame,
+        "link": a.root_link,
+    }
+    names = a.joint_names
+    e, physics, w, q = a.execution, a.physics, a.wrist_angles, a.quality
+    return {
+        "hand": a.hand,
+        "table_version": a.table_version,
+        "region": a.region,
+        "method": a.method,
+        "height": a.height,
+        "width": a.width,
+        "wrist": wrist,
+        "reference_point": a.reference_point,
+        "joints": {"name": names, "position": a.grasp},
+        "postures": {
+            "pregrasp": {"name": names, "position": a.pregrasp},
+            "grasp": {"name": names, "position": a.grasp},
+            "squeeze": {"name": names, "position": a.squeeze},
+        },
+        "approach": {
+            "direction": a.approach_direction,
+            "desired_distance": a.desired_distance,
+            "min_distance": a.min_distance,
+            "pregrasp_wrist": {
+                "position": a.pregrasp_wrist_position,
+                "orientation": a.wrist_orientation,
+                "frame": a.frame,
+                "link": a.root_link,
+            },
+        },
+        "execution": {
+            "clearance": e.clearance,
+            "force": e.force,
+            "stiffness": e.stiffness,
+            "pregrasp_clearance": a.pregrasp_clearance,
+            "squeeze_clamped": a.squeeze_clamped,
+        },
+        "physics": None
+        if physics is None
+        else {
+            "held_fraction": physics.held_fraction,
+            "directions": physics.directions,
+            "samples": physics.samples,
+        },
+        "virtual_joints": {
+            "wrist": {"theta_h4": w[0], "theta_h5": w[1], "theta_h6": w[2]},
+            "fingertips": {  # type: ignore[typeddict-item]
+                role: {"theta_11": t[0], "theta_12": t[1]}
+                for role, t in zip(FINGER_ROLES, a.tip_angles, strict=True)
+            },
+        },
+        "contacts": {  # type: ignore[typeddict-item]
+            role: {"point": c, "fingertip_centre": t}
+            for role, c, t in zip(FINGER_ROLES, a.contacts, a.tip_centres, strict=True)
+        },
+        "quality": {"q": q[0], "hand": q[1], "fingertips": q[2], "height": q[3]},
+        "allowed_height": a.allowed_height,
+        "within_limits": a.within_limits,
+        "valid": a.valid,
+        "status": a.status,
+    }
+
+
+def _core_answer(value: Any) -> GraspAnswer:
+    if isinstance(value, CoreAnswer):
+        return to_wire(value)
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
+
+
 def answer_json(content: Any) -> bytes:
     """A grasp answer (:class:`service.core.answer.GraspAnswer`), or an answer holding some
-    (``POST /grasp/box``'s, a batch's result), as JSON: non-finite floats as null, as JSON has
-    none. orjson writes the core's dataclasses, dicts, lists, floats and strings as they are;
-    tests check that the bytes are :data:`ANSWER`'s serialiser's."""
-    return orjson.dumps(content, option=orjson.OPT_SERIALIZE_NUMPY)
+    (``POST /grasp/box``'s, a batch's result), as JSON in the schema's layout
+    (:func:`to_wire`): non-finite floats as null, as JSON has none. orjson writes the dicts,
+    lists, floats and strings as they are; tests check that the bytes are :data:`ANSWER`'s
+    serialiser's."""
+    return orjson.dumps(
+        content,
+        default=_core_answer,
+        option=orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_PASSTHROUGH_DATACLASS,
+    )

@@ -28,91 +28,10 @@ from service.core.solve.configurations import STATUS_TEXT, Configurations
 HEIGHT_TOL = ik.HEIGHT_TOL  # as in Configurations.valid and the compiled table path
 
 
-@dataclass(slots=True)
-class Wrist:
-    """The pose of the hand's root link (its URDF name ``link``) in ``frame``."""
-
-    position: list[float]
-    orientation: list[float]  # unit quaternion [x, y, z, w]
-    frame: Literal["object", "world"]
-    link: str
-
-
-@dataclass(slots=True)
-class JointState:
-    """As ``sensor_msgs/JointState``: names and positions (rad) in the same order."""
-
-    name: list[str]
-    position: list[float]
-
-
-@dataclass(slots=True)
-class WristAngles:
-    theta_h4: float
-    theta_h5: float
-    theta_h6: float
-
-
-@dataclass(slots=True)
-class TipAngles:
-    theta_11: float
-    theta_12: float
-
-
-@dataclass(slots=True)
-class VirtualJoints:
-    wrist: WristAngles
-    fingertips: dict[str, TipAngles]  # by finger role, in FINGER_ROLES order
-
-
-@dataclass(slots=True)
-class Contact:
-    point: list[float]
-    fingertip_centre: list[float]
-
-
-@dataclass(slots=True)
-class Quality:
-    q: float  # the paper's Q = Q_H · Q_F · Q_h
-    hand: float
-    fingertips: float
-    height: float
-
-
-@dataclass(slots=True)
-class PostureSet:
-    """The three postures of an executable grasp, each over the hand's actuated joints."""
-
-    pregrasp: JointState
-    grasp: JointState
-    squeeze: JointState
-
-
-@dataclass(slots=True)
-class Approach:
-    """As ``moveit_msgs/Grasp.pre_grasp_approach``."""
-
-    direction: list[float]
-    desired_distance: float
-    min_distance: float
-    pregrasp_wrist: Wrist
-
-
-@dataclass(slots=True)
-class ExecutionUsed:
-    """The execution parameters an answer was made with, and what they reached."""
-
-    clearance: float
-    force: float
-    stiffness: float
-    pregrasp_clearance: float
-    squeeze_clamped: bool
-
-
 @dataclass(frozen=True, slots=True)
 class PhysicsSummary:
     """How the build's sampled grasps of a region held in MuJoCo (one per region, shared by
-    its answers)."""
+    its answers): in all six gravity directions, per direction, and how many were checked."""
 
     held_fraction: float
     directions: dict[str, float]
@@ -121,29 +40,50 @@ class PhysicsSummary:
 
 @dataclass(slots=True)
 class GraspAnswer:
-    """One grasp: the fields, in the order, of the ``/grasp`` answer (see
-    :mod:`service.api.wire`, which writes it)."""
+    """One grasp, every position in ``frame`` (the object frame O, or the caller's world).
+
+    One flat object, cheap to make at every query; :mod:`service.api.wire` writes it as the
+    ``/grasp`` answer (and documents that schema). Per-finger lists are in
+    :data:`~service.core.hand.roles.FINGER_ROLES` order; joint lists in ``joint_names``'.
+    """
 
     hand: str
-    table_version: int | None
+    table_version: int | None  # the table set answered from (optimal: the one it started from)
     region: int | None
     method: Literal["table", "optimal"]
     height: float
     width: float
-    wrist: Wrist
-    reference_point: list[float]
-    joints: JointState
-    postures: PostureSet
-    approach: Approach
-    execution: ExecutionUsed
+    frame: Literal["object", "world"]
+    root_link: str  # the URDF link the wrist pose is of
+    wrist_position: list[float]
+    wrist_orientation: list[float]  # unit quaternion [x, y, z, w]
+    reference_point: list[float]  # P_T-C
+    joint_names: list[str]
+    grasp: list[float]  # the contact posture (the answer's joints)
+    pregrasp: list[float]
+    squeeze: list[float]
+    approach_direction: list[float]
+    desired_distance: float
+    min_distance: float
+    pregrasp_wrist_position: list[float]  # its orientation is the wrist's
+    execution: Execution  # the one the postures were made with
+    pregrasp_clearance: float
+    squeeze_clamped: bool
     physics: PhysicsSummary | None
-    virtual_joints: VirtualJoints
-    contacts: dict[str, Contact]  # by finger role, in FINGER_ROLES order
-    quality: Quality
+    wrist_angles: list[float]  # Θ_H-4, Θ_H-5, Θ_H-6
+    tip_angles: list[list[float]]  # per finger: Θ_F-11, Θ_F-12
+    contacts: list[list[float]]  # per finger
+    tip_centres: list[list[float]]  # per finger
+    quality: list[float]  # q, q_hand, q_fingertips, q_height
     allowed_height: float
     within_limits: bool
     valid: bool
     status: str
+
+    @property
+    def q(self) -> float:
+        """The paper's Q = Q_hand · Q_fingertips · Q_height."""
+        return self.quality[0]
 
 
 @dataclass(frozen=True, slots=True)
@@ -228,51 +168,16 @@ def answer_from_row(
         direction = world_from_object.rotate_vector(direction)
         frame = "world"
     status = int(row[layout.STATUS])
-    orientation = quaternion_from_matrix(rot)
-    wrist = Wrist(pos, orientation, frame, root_link)
     return GraspAnswer(
-        hand=hand,
-        table_version=table_version,
-        region=region,
-        method=method,
-        height=height,
-        width=width,
-        wrist=wrist,
-        reference_point=ref,
-        joints=JointState(joint_names, postures.grasp),
-        postures=PostureSet(
-            JointState(joint_names, postures.pregrasp),
-            JointState(joint_names, postures.grasp),
-            JointState(joint_names, postures.squeeze),
-        ),
-        approach=Approach(
-            direction,
-            postures.desired_distance,
-            postures.min_distance,
-            Wrist(pre_pos, orientation, frame, root_link),
-        ),
-        execution=ExecutionUsed(
-            execution.clearance,
-            execution.force,
-            execution.stiffness,
-            postures.clearance,
-            postures.squeeze_clamped,
-        ),
-        physics=physics,
-        virtual_joints=VirtualJoints(
-            WristAngles(*layout.WRIST_ANGLES.of(row)),
-            {
-                role: TipAngles(*layout.TIP_ANGLES.finger(row, f))
-                for f, role in enumerate(FINGER_ROLES)
-            },
-        ),
-        contacts={role: Contact(contacts[f], tips[f]) for f, role in enumerate(FINGER_ROLES)},
-        quality=Quality(*layout.QUALITY.of(row)),
-        allowed_height=row[layout.HALLOW],
-        within_limits=row[layout.INLIM] > 0.5,
-        valid=row_valid(row, height),
-        status=STATUS_TEXT.get(status, f"status {status}"),
-    )
+        hand, table_version, region, method, height, width, frame, root_link, pos,
+        quaternion_from_matrix(rot), ref, joint_names, postures.grasp, postures.pregrasp,
+        postures.squeeze, direction, postures.desired_distance, postures.min_distance, pre_pos,
+        execution, postures.clearance, postures.squeeze_clamped, physics,
+        list(layout.WRIST_ANGLES.of(row)),
+        [list(layout.TIP_ANGLES.finger(row, f)) for f in range(N_FINGERS)], contacts, tips,
+        list(layout.QUALITY.of(row)), row[layout.HALLOW], row[layout.INLIM] > 0.5,
+        row_valid(row, height), STATUS_TEXT.get(status, f"status {status}"),
+    )  # fmt: skip
 
 
 def grasp_answers(

@@ -64,7 +64,7 @@ def _check_candidate(c: dict[str, Any], box: dict[str, Any], support: dict[str, 
     i = AXIS[c["box_axes"]["width"]]
     thumb_sign = 1.0 if c["box_axes"]["thumb_face"][0] == "+" else -1.0
     assert c["box_axes"]["thumb_face"][1] == c["box_axes"]["width"]
-    sides = np.array([thumb_sign, -thumb_sign, -thumb_sign, -thumb_sign])
+    sides = np.array([thumb_sign if role == "thumb" else -thumb_sign for role in FINGER_ROLES])
     # each sphere touches its face from outside: the centre a radius beyond it
     np.testing.assert_allclose(in_box[:, i], sides * (size[i] / 2 + RADII), atol=TOL)
     contacts = in_box.copy()
@@ -288,5 +288,40 @@ def test_non_finite_sizes_are_refused(shared_client: TestClient) -> None:
     assert r.status_code == 422 and r.json()["field"].startswith("box.size")
 
 
-def test_fingers_are_the_roles_order() -> None:
-    assert FINGER_ROLES == ("thumb", "index", "middle", "ring")  # sides above assume it
+def test_each_contact_is_the_fingertip_of_its_role(shared_client: TestClient) -> None:
+    """The answer's contacts are keyed by the hand model's finger roles: each role's
+    ``fingertip_centre`` is where the URDF puts the sphere of that role's finger, and its
+    ``point`` is where that sphere touches the box: the thumb's on the thumb face, the other
+    fingers' on the opposite face. A contact filed under another finger's role fails."""
+    orientation = Rotation.from_euler("xyz", [0.3, -0.5, 1.1]).as_quat().tolist()
+    box = {"size": [0.05, 0.1, 0.06], "pose": {"position": [0.1, -0.2, 0.3],
+                                               "orientation": orientation}}  # fmt: skip
+    r = shared_client.post("/grasp/box", json={"box": box, "max_candidates": 24,
+                                               "symmetric": "all"})  # fmt: skip
+    assert r.status_code == 200, r.json()
+    candidates = r.json()["candidates"]
+    assert len(candidates) >= 2
+    box_pose = _pose(box["pose"]["position"], box["pose"]["orientation"])
+    fingers = {f.role: f for f in MODEL.fingers if f.role in FINGER_ROLES}
+    assert sorted(fingers) == sorted(FINGER_ROLES)  # every role has its finger
+    for c in candidates:
+        answer = c["answer"]
+        assert sorted(answer["contacts"]) == sorted(FINGER_ROLES)
+        poses = _hand_in_world(
+            answer["wrist"], answer["joints"]["name"], answer["postures"]["grasp"]["position"]
+        )
+        i = AXIS[c["box_axes"]["width"]]
+        half = box["size"][i] / 2
+        thumb_side = 1.0 if c["box_axes"]["thumb_face"][0] == "+" else -1.0
+        for role, finger in fingers.items():
+            tip = finger.tip
+            assert tip is not None
+            centre = (poses[tip.link] @ np.array([*tip.centre, 1.0]))[:3]
+            contact = answer["contacts"][role]
+            np.testing.assert_allclose(contact["fingertip_centre"], centre, atol=TOL, err_msg=role)
+            side = thumb_side if role == "thumb" else -thumb_side
+            point = np.asarray(contact["point"])
+            in_box = (point - box_pose[:3, 3]) @ box_pose[:3, :3]
+            assert in_box[i] == pytest.approx(side * half, abs=TOL), (role, c["box_axes"])
+            outward = side * box_pose[:3, i]  # the normal of the face the fingertip is on
+            np.testing.assert_allclose(point, centre - tip.radius * outward, atol=TOL, err_msg=role)

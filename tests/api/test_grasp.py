@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from dataclasses import asdict
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -15,15 +15,19 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from service.api.served import Lookup, ServedTable
+from offline.partition import SLACK
+from service.api.served import Lookup
+from service.api.wire import to_wire
 from service.core.answer import GraspAnswer, Pose, grasp_answers, row_valid
 from service.core.hand.canonical import arrays_for
 from service.core.hand.model import load_hand
 from service.core.hand.roles import FINGER_ROLES
 from service.core.solve.configurations import solve_configurations
+from service.core.solve.quality import QualityParams
 from service.core.table.grasp_table import GraspTable
+from service.store import db, repository
 from tests.api import minibuild
-from tests.api.conftest import make_settings, serve
+from tests.api.conftest import make_settings, serve, sqlite_url
 from tests.core import reference
 from tests.core.urdf_fk import shipped_kinematics
 
@@ -220,7 +224,7 @@ def test_answer_builder_matches_numpy_and_scipy(mini_table: GraspTable) -> None:
             model, configs, method="table", table_version=3, regions=[2] * 30,
             world_from_object=pose,
         )  # fmt: skip
-        for k, got in enumerate(map(asdict, answers)):
+        for k, got in enumerate(map(to_wire, answers)):
             rot = m[:3, :3] @ configs.wrist_rotation[k]
             quat = Rotation.from_matrix(rot).as_quat()
             q_got = np.array(got["wrist"]["orientation"])
@@ -334,12 +338,39 @@ def test_compiled_lookup_follows_the_rules(
         np.testing.assert_array_equal(many.reference[0], got.reference)
 
 
-def test_mini_table_has_regions_of_both_parts(mini_table: GraspTable) -> None:
+def test_mini_table_has_regions_of_both_parts(
+    mini_table: GraspTable, seeded_template: Path
+) -> None:
     # The property test above is only as good as the layouts it sees.
     fitted = [r for r in mini_table.regions if r.coef_x]
     assert len(fitted) >= 2
     assert {r.bounds.get("part", 3) for r in fitted} == {2, 3}
-    assert ServedTable.from_table(mini_table).lookup(0.03, 0.05) == mini_table.locate(0.03, 0.05)
+    # And the parts are the paper's (§2.5), checked on every feasible grid sample by solving
+    # its optimal P_T-C again, asking SLACK more free height: where the table serves it from
+    # part 2, Q is limited by the height (it drops, Q_height < 1); from part 3, Q does not
+    # depend on the height (the hand leaves more room than asked: Q and Q_height = 1 stay).
+    engine = db.make_engine(sqlite_url(seeded_template))
+    try:
+        with db.make_session_factory(engine)() as session:
+            margin = repository.get_table_set(session, mini_table.version).params["height_margin"]
+            samples = repository.load_sample_columns(session, mini_table.version)
+    finally:
+        engine.dispose()
+    feasible = samples["feasible"]
+    h, w, q = samples["height"][feasible], samples["width"][feasible], samples["q"][feasible]
+    ref = np.stack([samples[f"ref_{c}"][feasible] for c in "xyz"], axis=1)
+    part_of = {r.index: r.bounds.get("part", 3) for r in fitted}
+    part = np.array([part_of[mini_table.locate(a, b).region] for a, b in zip(h, w, strict=True)])
+    quality = QualityParams.from_dict(mini_table.quality)
+    asked = solve_configurations(mini_table.model, h + margin, w, ref, quality)
+    np.testing.assert_allclose(asked.q, q, rtol=1e-12)  # the sweep's optimum, solved again
+    more = solve_configurations(mini_table.model, h + margin + SLACK, w, ref, quality)
+    sizes = [(float(a), float(b)) for a, b in zip(h, w, strict=True)]
+    limited = more.q < asked.q
+    assert (limited == (part == 2)).all(), [(s, p) for s, p, x in zip(sizes, part, limited) if x != (p == 2)]
+    assert (more.quality[part == 2, 3] < 1.0).all()
+    assert (more.quality[part == 3, 3] == 1.0).all()
+    np.testing.assert_array_equal(more.q[part == 3], asked.q[part == 3])
 
 
 def test_every_grasp_body_goes_through_the_route(
@@ -455,11 +486,11 @@ def test_answer_json_follows_the_schema(mini_table: GraspTable) -> None:
                 answers.append(answer)
     unsolved = solve_configurations(HAND, [0.5], [0.5], np.zeros((1, 3)))
     answers += grasp_answers(MODEL, unsolved, method="table")
-    assert len(answers) >= 20 and np.isnan(answers[-1].postures.pregrasp.position[0])
+    assert len(answers) >= 20 and np.isnan(answers[-1].pregrasp[0])
     for answer in answers:
         data = answer_json(answer)
         # the same bytes as the schema's serialiser of the same answer: key order, numbers
-        assert data == ANSWER.dump_json(asdict(answer))  # type: ignore[arg-type]
+        assert data == ANSWER.dump_json(to_wire(answer))
         if answer.valid:
             ANSWER.validate_json(data, strict=True)
     assert json.loads(answer_json(answers[-1]))["postures"]["pregrasp"]["position"][0] is None

@@ -2,25 +2,35 @@
 
 from __future__ import annotations
 
+import http.client
 import json
 import os
 import subprocess
 import sys
+import time
+from collections import Counter
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import NamedTuple
 
 import httpx
 
 from service.store import db, repository
-from tests.api.conftest import FAKE_BUILDER, wait_for
+from tests.api.conftest import FAKE_BUILDER, KERNEL_TIMEOUT, wait_for
 from tests.api.test_hot_swap import QUERY, free_port
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
+class Server(NamedTuple):
+    base: str  # http://127.0.0.1:<port>
+    port: int
+    pid: int  # the ``python -m service`` process
+
+
 @contextmanager
-def service(url: str, log: Path, **env: str) -> Iterator[str]:
+def service(url: str, log: Path, **env: str) -> Iterator[Server]:
     port = free_port()
     environ = {
         **os.environ,
@@ -38,10 +48,15 @@ def service(url: str, log: Path, **env: str) -> Iterator[str]:
             start_new_session=True,
         )  # fmt: skip
     base = f"http://127.0.0.1:{port}"
+
+    def listening() -> bool:
+        return _get(base, "/healthz") == 200 or proc.poll() is not None
+
     try:
-        wait_for(lambda: _get(base, "/healthz") == 200 or proc.poll() is not None, timeout=60)
+        # with GRASP_WORKERS > 1 the server compiles the kernels before it listens
+        wait_for(listening, timeout=KERNEL_TIMEOUT)
         assert proc.poll() is None, log.read_text()
-        yield base
+        yield Server(base, port, proc.pid)
     finally:
         proc.terminate()
         proc.wait(timeout=30)
@@ -57,7 +72,8 @@ def _get(base: str, path: str) -> int | None:
 def test_first_start_migrates_builds_and_serves(empty_url: str, tmp_path: Path) -> None:
     fresh = f"sqlite:///{tmp_path / 'fresh' / 'grasp.db'}"  # not even migrated
     log = tmp_path / "server.log"
-    with service(fresh, log) as base:
+    with service(fresh, log) as server:
+        base = server.base
         assert _get(base, "/readyz") == 503
         wait_for(lambda: _get(base, "/readyz") == 200, timeout=90)
         r = httpx.post(f"{base}/grasp", json=QUERY)
@@ -67,18 +83,87 @@ def test_first_start_migrates_builds_and_serves(empty_url: str, tmp_path: Path) 
     assert {"service started", "build started", "table set active"} <= messages
 
 
+def _children(pid: int) -> list[int]:
+    """The child processes of ``pid``, from Linux's /proc/<pid>/task/<tid>/children."""
+    return [
+        int(child)
+        for task in Path(f"/proc/{pid}/task").iterdir()
+        for child in (task / "children").read_text().split()
+    ]
+
+
+def _workers(pid: int) -> list[int]:
+    """The uvicorn workers of the server ``pid``: its children started by multiprocessing's
+    spawn (its other child, if any, is multiprocessing's resource tracker)."""
+    return [
+        child
+        for child in _children(pid)
+        if b"spawn_main" in Path(f"/proc/{child}/cmdline").read_bytes()
+    ]
+
+
+def _socket_inodes(pid: int) -> set[int]:
+    """The inodes of the sockets process ``pid`` holds open."""
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        try:
+            target = os.readlink(fd)
+        except OSError:  # closed meanwhile
+            continue
+        if target.startswith("socket:["):
+            inodes.add(int(target[len("socket:[") : -1]))
+    return inodes
+
+
+def _accepted_inode(port: int, client_port: int) -> int:
+    """The inode of the server's end of the loopback TCP connection from ``client_port``."""
+    for line in Path("/proc/net/tcp").read_text().splitlines()[1:]:
+        fields = line.split()
+        local, remote = fields[1], fields[2]
+        if int(local.split(":")[1], 16) == port and int(remote.split(":")[1], 16) == client_port:
+            return int(fields[9])
+    raise AssertionError(f"no connection from port {client_port} to {port} in /proc/net/tcp")
+
+
+def _answering_process(server: Server, candidates: list[int]) -> int:
+    """POST /grasp on a new connection; which of ``candidates`` holds the server's end of it
+    (the process that accepted it, and answered: the connection stays open till it is read)."""
+    conn = http.client.HTTPConnection("127.0.0.1", server.port, timeout=30)
+    try:
+        conn.request("POST", "/grasp", json.dumps(QUERY), {"content-type": "application/json"})
+        response = conn.getresponse()
+        answer = json.loads(response.read())
+        assert response.status == 200 and answer["valid"], answer
+        assert conn.sock is not None
+        inode = _accepted_inode(server.port, conn.sock.getsockname()[1])
+        owners = [pid for pid in candidates if inode in _socket_inodes(pid)]
+        assert len(owners) == 1, (owners, candidates)
+        return owners[0]
+    finally:
+        conn.close()
+
+
 def test_several_workers(seeded_url: str, tmp_path: Path) -> None:
-    with service(seeded_url, tmp_path / "server.log", GRASP_WORKERS="2") as base:
-        wait_for(lambda: _get(base, "/readyz") == 200, timeout=60)
-        for _ in range(10):
-            r = httpx.post(f"{base}/grasp", json=QUERY)
-            assert r.status_code == 200
+    """GRASP_WORKERS=2: the server runs two worker processes, and both answer requests (each
+    request's connection is held by one of them, found through /proc)."""
+    with service(seeded_url, tmp_path / "server.log", GRASP_WORKERS="2") as server:
+        wait_for(lambda: _get(server.base, "/readyz") == 200, timeout=120)
+        workers = _workers(server.pid)
+        assert len(workers) == 2, (workers, _children(server.pid))
+        assert server.pid not in workers
+        # The kernel hands each new connection to whichever worker accepts first, often the
+        # same one many times over: ask until both have answered.
+        answered: Counter[int] = Counter()
+        deadline = time.monotonic() + 60
+        while len(answered) < 2 and time.monotonic() < deadline:
+            answered[_answering_process(server, [server.pid, *workers])] += 1
+        assert set(answered) == set(workers), answered
 
 
 def test_several_workers_on_an_empty_store_start_exactly_one_first_build(tmp_path: Path) -> None:
     fresh = f"sqlite:///{tmp_path / 'fresh' / 'grasp.db'}"
-    with service(fresh, tmp_path / "server.log", GRASP_WORKERS="2") as base:
-        wait_for(lambda: _get(base, "/readyz") == 200, timeout=120)
+    with service(fresh, tmp_path / "server.log", GRASP_WORKERS="2") as server:
+        wait_for(lambda: _get(server.base, "/readyz") == 200, timeout=120)
     engine = db.make_engine(fresh)
     with db.make_session_factory(engine)() as session:
         jobs = repository.recent_jobs(session, "allegro_right", 10)

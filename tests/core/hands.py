@@ -6,7 +6,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cache
 
-from service.core.hand.canonical import HandArrays, hand_arrays
+from service.core.hand.arrays import HandArrays
+from service.core.hand.canonical import hand_arrays
 from service.core.hand.model import HandModel, available_hands, load_hand
 from service.core.hand.urdf import urdf_from_hand
 from tests.core.made_hands import made_hands

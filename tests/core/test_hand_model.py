@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from service.core.hand.canonical import arrays_for, hand_arrays, link_names
-from service.core.hand.model import HandModel, available_hands, load_hand, shipped_file
+from service.core.hand.canonical import arrays_for, hand_arrays
+from service.core.hand.model import HandModel, available_hands, link_names, load_hand, shipped_file
 from service.core.hand.roles import FINGER_ROLES
 from service.core.hand.urdf import urdf_from_hand
 from service.core.kinematics.tree import link_poses_of

@@ -18,6 +18,7 @@ from service.core.kinematics.tree import (
     forward_kinematics,
     in_frame,
     kinematics_for,
+    link_poses,
     lowest_above,
     point_jacobian,
     update_links,
@@ -61,13 +62,25 @@ def test_link_poses_match_the_urdf(hand: Hand) -> None:
 
 
 def test_batch_is_the_single_form_per_row(hand: Hand) -> None:
-    q = _random_joints(hand, SAMPLES, seed=1)
+    """A (2, 4, n) batch: entry [a, b] is the poses of q[a, b], by the single-vector kernel
+    ``link_poses`` run on that vector alone (not through the batch's loop and reshapes) and by
+    yourdfpy; a row shifted, repeated or reshaped in the wrong order fails."""
+    kin = kinematics_for(hand.model)
+    n_links = len(kin.links)
+    q = _random_joints(hand, SAMPLES, seed=1).reshape(2, SAMPLES // 2, -1)
     rot, pos = forward_kinematics(hand.model, q)
-    assert rot.shape == (SAMPLES, len(kinematics_for(hand.model).links), 3, 3)
-    for s in range(SAMPLES):
-        one_rot, one_pos = forward_kinematics(hand.model, q[s])
-        np.testing.assert_array_equal(rot[s], one_rot)
-        np.testing.assert_array_equal(pos[s], one_pos)
+    assert rot.shape == (*q.shape[:-1], n_links, 3, 3)
+    assert pos.shape == (*q.shape[:-1], n_links, 3)
+    one_rot, one_pos = np.empty((n_links, 3, 3)), np.empty((n_links, 3))
+    for row in np.ndindex(q.shape[:-1]):
+        link_poses(np.ascontiguousarray(q[row]), kin.arrays, one_rot, one_pos)
+        np.testing.assert_array_equal(rot[row], one_rot, err_msg=str(row))
+        np.testing.assert_array_equal(pos[row], one_pos, err_msg=str(row))
+        urdf = _urdf_poses(hand, q[row])
+        for k, link in enumerate(kin.links):
+            at = f"{row} {link}"
+            np.testing.assert_allclose(rot[row][k], urdf[link][:3, :3], atol=POSE_TOL, err_msg=at)
+            np.testing.assert_allclose(pos[row][k], urdf[link][:3, 3], atol=POSE_TOL, err_msg=at)
 
 
 def test_updating_a_fingers_links_matches_the_full_pass(hand: Hand) -> None:

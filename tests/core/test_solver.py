@@ -6,13 +6,14 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from typing import Any, cast
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from service.api.wire import to_wire
 from service.core.answer import Pose
 from service.core.grasp import Refusal, optimal_grasp
 from service.core.hand.canonical import PARALLEL_TOL, hand_arrays
@@ -208,7 +209,7 @@ def test_the_answer_through_the_urdf(solved: Solved) -> None:
     pose = Pose.from_position_quaternion([0.4, -0.1, 0.7], world.as_quat().tolist())
     found = optimal_grasp(hand.model, None, h, w, QualityParams(), pose=pose)
     assert not isinstance(found, Refusal), found
-    answer = asdict(found)
+    answer = to_wire(found)
     assert answer["valid"] and answer["within_limits"] and answer["method"] == "optimal"
     assert answer["wrist"]["frame"] == "world" and answer["wrist"]["link"] == hand.fk.root
     names, positions = answer["joints"]["name"], answer["joints"]["position"]

@@ -9,7 +9,6 @@ MuJoCo's own Jacobian (``mj_jac``) with the same definition.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import asdict
 from functools import cache
 from typing import Any
 
@@ -27,9 +26,9 @@ from offline.physics import (
     check_grasps,
     render_grasp,
 )
+from service.api.wire import to_wire
 from service.core.grasp import Refusal, optimal_grasp
-from service.core.hand.canonical import link_names
-from service.core.hand.model import HandModel, load_hand
+from service.core.hand.model import HandModel, link_names, load_hand
 from service.core.hand.roles import FINGER_ROLES
 from service.core.kinematics.tree import forward_kinematics
 from service.core.solve.quality import QualityParams
@@ -45,7 +44,7 @@ def answer(hand: str, height: float, width: float) -> dict[str, Any]:
     found = optimal_grasp(load_hand(hand), None, height, width, QualityParams())
     assert not isinstance(found, Refusal), found
     assert found.valid
-    return asdict(found)
+    return dict(to_wire(found))
 
 
 def inputs(hand: str, height: float = SIZE[0], width: float = SIZE[1]) -> GraspInputs:

@@ -74,7 +74,7 @@ def _ranked(table: GraspTable, result: list[BoxGrasp]) -> dict[str, Any]:
                 },
                 "depth": c.depth,
                 "width": c.width,
-                "q": c.answer.quality.q,
+                "q": c.answer.q,
                 "support_clearance": c.support_clearance,
                 "answer": c.answer,
             }

@@ -59,6 +59,7 @@ def _summary(state: StateDep, name: str, known: KnownHand) -> dict[str, Any]:
         "joints": model.actuated_joint_names,
         "fingertips": _fingertips(model),
         "shipped": known.shipped,
+        "default": name == state.settings.default_hand,
         "active_table_version": _active(state, name),
     }
 

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from service.core.hand.canonical import FloatArray
+from service.core.hand.arrays import FloatArray
 from service.core.hand.roles import N_FINGERS
 from service.core.kinematics.tree import link_poses, lowest_along
 from service.core.postures.compute import P_PREGRASP, P_WRIST, postures_one

@@ -53,7 +53,6 @@ from service.core.hand.arrays import (
     MAX_FLEX,
     FloatArray,
     HandArrays,
-    IntArray,  # noqa: F401 (re-exported: service.core.solve.ik imports it from here)
 )
 from service.core.hand.model import (
     FingerSpec,

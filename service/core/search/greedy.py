@@ -7,7 +7,7 @@ import math
 import numpy as np
 from numba import njit
 
-from service.core.hand.canonical import C_STEP_I, F_TIP_RADIUS, FloatArray, HandArrays
+from service.core.hand.arrays import C_STEP_I, F_TIP_RADIUS, FloatArray, HandArrays
 from service.core.hand.roles import OPPOSED, THUMB
 from service.core.kinematics.tree import pose_scratch
 from service.core.solve.ik import is_valid

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from service.core.hand.canonical import FloatArray, HandArrays
+from service.core.hand.arrays import FloatArray, HandArrays
 from service.core.hand.model import HandModel
 from service.core.search.greedy import initial_reference, search_many
 from service.core.solve import layout

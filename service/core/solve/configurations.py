@@ -6,7 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from service.core.hand.canonical import FloatArray, HandArrays, arrays_for, arrays_for_model
+from service.core.hand.arrays import FloatArray, HandArrays
+from service.core.hand.canonical import arrays_for, arrays_for_model
 from service.core.hand.model import HandModel
 from service.core.hand.roles import N_FINGERS, ON_FACE, OPPOSED, THUMB, finger_name
 from service.core.solve import ik, layout

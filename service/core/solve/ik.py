@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from service.core.hand.canonical import (
+from service.core.hand.arrays import (
     C_SCAN,
     C_THUMB_AXIS,
     C_TURN_AXIS,
@@ -29,12 +29,11 @@ from service.core.hand.canonical import (
     I_COUNT,
     I_Q,
     MAX_FLEX,
-    RANGE_MARGIN,
-    THUMB_SCAN,
     FloatArray,
     HandArrays,
     IntArray,
 )
+from service.core.hand.canonical import RANGE_MARGIN, THUMB_SCAN
 from service.core.hand.roles import THUMB
 from service.core.solve.quality import joint_quality
 

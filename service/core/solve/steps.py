@@ -7,7 +7,7 @@ import math
 import numpy as np
 from numba import njit
 
-from service.core.hand.canonical import (
+from service.core.hand.arrays import (
     C_THUMB_POS,
     C_THUMB_ROT,
     C_TIP_RANGES,

@@ -17,7 +17,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from service.core.answer import PhysicsSummary
-from service.core.hand.canonical import FloatArray, HandArrays, arrays_for_model
+from service.core.hand.arrays import FloatArray, HandArrays
+from service.core.hand.canonical import arrays_for_model
 from service.core.hand.model import Execution, HandModel
 from service.core.kinematics.tree import kinematics_for
 from service.core.postures.compute import (

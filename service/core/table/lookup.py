@@ -14,7 +14,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba import njit
 
-from service.core.hand.canonical import FloatArray, HandArrays
+from service.core.hand.arrays import FloatArray, HandArrays
 from service.core.kinematics.tree import pose_scratch
 from service.core.solve.ik import NO_REGION, is_valid
 from service.core.solve.layout import HALLOW, INLIM, STATUS

@@ -19,8 +19,7 @@ import numpy as np
 from numba import njit
 from numba.typed import List
 
-from service.core.hand.arrays import KinematicArrays
-from service.core.hand.canonical import FloatArray, HandArrays
+from service.core.hand.arrays import FloatArray, HandArrays, KinematicArrays
 from service.core.kinematics.tree import pose_scratch
 from service.core.postures.compute import FingerArrays, postures_one
 from service.core.search.greedy import search_one

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from service.core.hand.canonical import FloatArray
+from service.core.hand.arrays import FloatArray
 
 
 def design_matrix(heights: object, widths: object) -> FloatArray:

@@ -604,9 +604,11 @@ async function start() {
     option.textContent = hand.active_table_version === null ? `${hand.name} (no table)` : hand.name;
     select.append(option);
   }
+  // ?hand= wins; else the service's default hand (that of requests naming none), else the
+  // first hand served, else the first hand
   const params = new URLSearchParams(window.location.search);
   const served = hands.find((h) => h.active_table_version !== null);
-  const chosen = params.get("hand") ?? (served ? served.name : hands[0]?.name);
+  const chosen = params.get("hand") ?? (hands.find((h) => h.default) ?? served ?? hands[0])?.name;
   if (!chosen) {
     setMessage("The service knows no hand.", true);
     return;
