@@ -365,9 +365,12 @@ def test_mini_table_has_regions_of_both_parts(
     asked = solve_configurations(mini_table.model, h + margin, w, ref, quality)
     np.testing.assert_allclose(asked.q, q, rtol=1e-12)  # the sweep's optimum, solved again
     more = solve_configurations(mini_table.model, h + margin + SLACK, w, ref, quality)
-    sizes = [(float(a), float(b)) for a, b in zip(h, w, strict=True)]
+    assert (part == 2).any() and (part == 3).any()
     limited = more.q < asked.q
-    assert (limited == (part == 2)).all(), [(s, p) for s, p, x in zip(sizes, part, limited) if x != (p == 2)]
+    wrong = [
+        (float(h[k]), float(w[k]), int(part[k])) for k in np.flatnonzero(limited != (part == 2))
+    ]
+    assert not wrong, f"(height, width, part) where Q does not behave as its part: {wrong}"
     assert (more.quality[part == 2, 3] < 1.0).all()
     assert (more.quality[part == 3, 3] == 1.0).all()
     np.testing.assert_array_equal(more.q[part == 3], asked.q[part == 3])

@@ -16,7 +16,7 @@ from service.core.table.grasp_table import GraspTable, table_configurations
 
 def _kernels() -> dict[str, CPUDispatcher]:
     found = {}
-    for info in pkgutil.iter_modules(service.core.__path__, "service.core."):
+    for info in pkgutil.walk_packages(service.core.__path__, "service.core."):
         module = importlib.import_module(info.name)
         for name, value in vars(module).items():
             if isinstance(value, CPUDispatcher) and value.__module__ == info.name:

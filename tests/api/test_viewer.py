@@ -212,6 +212,16 @@ def test_the_map_of_an_unknown_version_is_404(shared_client: TestClient) -> None
     assert response.status_code == 404
 
 
+def test_the_hands_name_the_default_one_the_viewer_opens_on(shared_client: TestClient) -> None:
+    """GET /hands marks the server's default hand (GRASP_DEFAULT_HAND), the one the viewer
+    opens on without ``?hand=`` (in a browser, with another default: test_viewer_browser.py)."""
+    default = shared_client.app.state.grasp.settings.default_hand
+    hands = shared_client.get("/hands").json()
+    assert [h["name"] for h in hands if h["default"]] == [default]
+    for h in hands:
+        assert shared_client.get(f"/hands/{h['name']}").json()["default"] is h["default"]
+
+
 # --- the page and its assets ------------------------------------------------------------------
 
 

@@ -231,3 +231,41 @@ def test_an_ungraspable_size_shows_its_reason_and_no_hand(viewer: Page, server: 
         "console error: Failed to load resource: the server responded with a status of 422 "
         "(Unprocessable Entity)"
     ]
+
+
+def test_the_page_opens_on_the_services_default_hand(
+    viewer: Page, seeded_template: Path, tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    """A server whose default hand (GRASP_DEFAULT_HAND) is leap_right, neither the first hand
+    of GET /hands nor the one with a table set: the page opens on leap_right; ``?hand=`` still
+    wins. (The page above opens on allegro_right, this module's other server's default.)"""
+    url = _copy(seeded_template, tmp_path_factory.mktemp("viewer-default") / "grasp.db")
+    app = create_app(make_settings(url, default_hand="leap_right"))
+    with live_server(app) as base:
+        assert app.state.grasp.kernels_ready.wait(KERNEL_TIMEOUT), "kernels not ready"
+        hands = httpx.get(f"{base}/hands", timeout=30).json()
+        assert [h["name"] for h in hands if h["default"]] == ["leap_right"]
+        assert hands[0]["name"] != "leap_right"
+        assert [h["name"] for h in hands if h["active_table_version"] is not None] == [
+            "allegro_right"
+        ]
+        browser = viewer.page.context.browser
+        assert browser is not None
+        for query, hand in (("", "leap_right"), ("?hand=allegro_right", "allegro_right")):
+            page = Page(browser.new_page(viewport={"width": 1200, "height": 800}), base)
+            try:
+                page.page.goto(f"{base}/viewer{query}")
+                state = page.drawn(0)
+                assert page.page.input_value("#hand") == hand, query
+                asked = {urlsplit(u).path for u in page.requests}
+                others = {f"/hands/{h['name']}" for h in hands} - {f"/hands/{hand}"}
+                assert f"/hands/{hand}" in asked and not asked & others, (query, asked)
+                message = page.page.locator("#message").inner_text()
+                if hand == "leap_right":  # no table set: POST /grasp's 503 names the hand
+                    assert state == "refused" and message.startswith("no_table: "), message
+                    assert "leap_right" in message, message
+                else:
+                    assert state == "drawn", message
+                    assert page.fact("table version") == "1"
+            finally:
+                page.page.close()

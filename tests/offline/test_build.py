@@ -283,7 +283,8 @@ def test_every_region_is_checked_in_physics_and_the_summary_counts_the_rows(buil
     table = _table(url, version)  # what the answers quote, region by region
     for region, part in physics["regions"].items():
         quoted = table.region_physics(int(region))
-        assert quoted["samples"] == part["n"] and quoted["held_fraction"] == part["held_fraction"]
+        assert quoted is not None
+        assert quoted.samples == part["n"] and quoted.held_fraction == part["held_fraction"]
 
 
 def test_a_set_whose_grasps_do_not_hold_is_not_published(built) -> None:

@@ -9,6 +9,7 @@ MuJoCo's own Jacobian (``mj_jac``) with the same definition.
 from __future__ import annotations
 
 import dataclasses
+import io
 from functools import cache
 from typing import Any
 
@@ -264,6 +265,10 @@ def test_deterministic_and_the_same_on_a_pool() -> None:
 
 
 def test_render_grasp_png() -> None:
+    """The PNG decodes to the size asked, and shows the scene offline/mjcf.py colours: the
+    light sky behind, the hand's grey links (HAND_RGBA), the box's cyan (OBJECT_RGBA) and the
+    red thumb tip (TIP_RGBA; the other tips are behind the box from the default view)."""
+    Image = pytest.importorskip("PIL.Image", reason="Pillow decodes the PNG")
     try:
         png = render_grasp(
             load_hand("allegro_right"), inputs("allegro_right"), width=160, height=120
@@ -271,3 +276,17 @@ def test_render_grasp_png() -> None:
     except RenderUnavailable as e:
         pytest.skip(f"no headless OpenGL: {e}")
     assert png.startswith(b"\x89PNG")
+    image = Image.open(io.BytesIO(png))
+    assert image.format == "PNG" and image.size == (160, 120)
+    rgb = np.asarray(image.convert("RGB"), dtype=np.int16)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    spread = rgb.max(axis=-1) - rgb.min(axis=-1)
+    assert len(np.unique(rgb.reshape(-1, 3), axis=0)) > 100  # shaded, not a flat picture
+    corners = rgb[[0, 0, -1, -1], [0, -1, 0, -1]]
+    assert (corners.min(axis=-1) > 180).all() and (np.ptp(corners, axis=-1) < 30).all(), corners
+    hand = (rgb.max(axis=-1) < 170) & (spread < 30)  # grey, darker than the sky
+    box = np.minimum(g, b) - r > 60  # cyan
+    thumb = r - np.maximum(g, b) > 80  # red
+    assert hand.mean() > 0.03, f"the hand covers {hand.mean():.1%} of the picture"
+    assert box.mean() > 0.02, f"the box covers {box.mean():.1%} of the picture"
+    assert thumb.sum() >= 5, f"{thumb.sum()} red pixels of the thumb tip"
