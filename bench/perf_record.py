@@ -71,11 +71,13 @@ def _git(*args: str) -> str | None:
 
 
 def commit() -> str:
-    """``git rev-parse --short HEAD``, ``+dirty`` when tracked files have changed."""
+    """``git rev-parse --short HEAD``, ``+dirty`` when tracked files other than this page
+    have changed (a bench run before this one may have written it)."""
     head = _git("rev-parse", "--short", "HEAD")
     if head is None:
         return "unknown"
-    changed = _git("status", "--porcelain", "--untracked-files=no")
+    page = PERFORMANCE.relative_to(ROOT).as_posix()
+    changed = _git("status", "--porcelain", "--untracked-files=no", "--", ".", f":!{page}")
     return f"{head}+dirty" if changed else head
 
 
