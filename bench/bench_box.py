@@ -54,8 +54,8 @@ def plot(table: GraspTable, path: str) -> None:
         ax = fig.add_subplot(1, len(result), n, projection="3d")
         _box_edges(ax, EXAMPLE, "tab:cyan")
         a = c.answer
-        wrist = Rotation.from_quat(a.wrist.orientation).as_matrix()
-        geometry = collision_geometry(table.model, a.joints.position, wrist, a.wrist.position)
+        wrist = Rotation.from_quat(a.wrist_orientation).as_matrix()
+        geometry = collision_geometry(table.model, a.grasp, wrist, a.wrist_position)
         for centre, rot, half in zip(
             geometry.box_centre, geometry.box_rot, geometry.box_half, strict=True
         ):
@@ -63,7 +63,7 @@ def plot(table: GraspTable, path: str) -> None:
         ax.scatter(*geometry.sphere_centre[:4].T, c=["red", "blue", "green", "orange"], s=30)
         ax.set_title(
             f"#{c.rank}: width along {c.width_axis}, from {c.approach_face}\n"
-            f"depth {1000 * c.depth:.0f} mm, Q {a['quality']['q']:.3f}",
+            f"depth {1000 * c.depth:.0f} mm, Q {a.q:.3f}",
             fontsize=9,
         )
         ax.set_box_aspect((1, 1, 1))

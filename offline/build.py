@@ -113,6 +113,7 @@ def sample_columns(sw: SweepResult, part: PartitionResult) -> dict[str, Any]:
     n_h, n_w = sw.valid.shape
     i, j = np.meshgrid(np.arange(n_h), np.arange(n_w), indexing="ij")
     rows = sw.rows.reshape(-1, sw.rows.shape[-1])
+    ref, quality = layout.REFERENCE.of_rows(rows), layout.QUALITY.of_rows(rows)
     return {
         "i": i.ravel(),
         "j": j.ravel(),
@@ -121,13 +122,13 @@ def sample_columns(sw: SweepResult, part: PartitionResult) -> dict[str, Any]:
         "feasible": sw.valid.ravel(),
         "status": rows[:, layout.STATUS].astype(int),
         "region": np.where(part.region_of.ravel() >= 0, part.region_of.ravel(), np.nan),
-        "ref_x": rows[:, layout.REF],
-        "ref_y": rows[:, layout.REF + 1],
-        "ref_z": rows[:, layout.REF + 2],
-        "q": np.nan_to_num(rows[:, layout.QUAL]),
-        "q_hand": np.nan_to_num(rows[:, layout.QUAL + 1]),
-        "q_fingertips": np.nan_to_num(rows[:, layout.QUAL + 2]),
-        "q_height": np.nan_to_num(rows[:, layout.QUAL + 3]),
+        "ref_x": ref[:, 0],
+        "ref_y": ref[:, 1],
+        "ref_z": ref[:, 2],
+        "q": np.nan_to_num(quality[:, 0]),
+        "q_hand": np.nan_to_num(quality[:, 1]),
+        "q_fingertips": np.nan_to_num(quality[:, 2]),
+        "q_height": np.nan_to_num(quality[:, 3]),
         "allowed_height": rows[:, layout.HALLOW],
         "joints": rows[:, layout.Q0 :],
         "q_table": part.q_table.ravel(),

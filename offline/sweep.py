@@ -96,7 +96,7 @@ def sweep_column(
     arrays = with_limit_margin(true_arrays, limit_margin)
     rows = np.full((heights.size, layout.row_size(len(hand.actuated_joint_names))), np.nan)
     rows[:, layout.STATUS] = ik.PRUNED
-    rows[:, layout.QUAL : layout.QUAL + 4] = 0.0
+    layout.QUALITY.of_rows(rows)[:] = 0.0
     evals = np.zeros(heights.size, dtype=np.int64)
     valid = np.zeros(heights.size, dtype=bool)
     warm = replace(search, first_step=min(WARM_FIRST_STEP, search.first_step))

@@ -21,10 +21,10 @@ from service.api.served import ServedTable
 from service.api.wire import answer_json
 from service.core.grasp import Refusal, table_grasps
 
-# A result as (item index, status, its JSON by the BatchResult schema). Each answer is
-# serialised as soon as it is built (service.core.grasp.table_grasps): 10,000 answers kept
-# as dicts (a million containers) would make the collector walk them all, holding the GIL (and
-# the event loop) for long enough to stall table queries.
+# A result as (item index, status, its JSON in the BatchResult schema's layout). Each answer is
+# serialised as soon as it is built (service.core.grasp.table_grasps): 10,000 answers kept,
+# with their lists and the wire dicts made to write them, would make the collector walk them
+# all, holding the GIL (and the event loop) for long enough to stall table queries.
 Serialised = tuple[int, int, bytes]
 
 

@@ -1,9 +1,9 @@
 """A grasp's answer, or the refusal of a size, made from one solver row.
 
 The core answers every question (:mod:`service.core.grasp`) with these plain dataclasses;
-the HTTP layer writes them as JSON (:mod:`service.api.wire`, which holds the wire schema and
-its serialiser) and ``python -m offline solve`` prints the same. Their fields are the answer's
-keys, in its order. Built with plain Python floats, without numpy or scipy objects, which cost
+the HTTP layer writes them as JSON (:mod:`service.api.wire`, which holds the wire schema,
+lays the fields out as its keys and writes them) and ``python -m offline solve`` prints the
+same. Built with plain Python floats, without numpy or scipy objects, which cost
 more to make and to write per answer; the rotation conversions are
 :mod:`service.core.kinematics.rotations`'.
 """

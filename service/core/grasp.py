@@ -146,8 +146,8 @@ def table_grasps(
     built as it is taken, in order (``list(...)`` for them all).
 
     Why lazily: a caller that serialises each answer as it comes (``POST /grasp/batch``)
-    never holds 10,000 answers (about a million containers) at once, which would make the
-    garbage collector walk them all while holding the GIL, stalling every other request."""
+    never holds 10,000 answers (their many lists) at once, which would make the garbage
+    collector walk them all while holding the GIL, stalling every other request."""
     h = np.asarray(heights, dtype=float)
     w = np.asarray(widths, dtype=float)
     where = table.locate_many(h, w)

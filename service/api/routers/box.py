@@ -16,7 +16,8 @@ from service.api.examples import request_body
 from service.api.query import execution_over, served_table
 from service.api.schemas import BoxGraspRequest, BoxGraspResponse
 from service.core.answer import Pose
-from service.core.box.grasps import FRAMES, Box, BoxGrasp, BoxRefusal, Support, box_grasps
+from service.core.box.search import FRAMES
+from service.core.grasp import Box, BoxGrasp, BoxRefusal, Support, box_grasps
 from service.core.table.grasp_table import GraspTable
 
 router = APIRouter(tags=["grasp"])

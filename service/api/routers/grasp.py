@@ -6,9 +6,9 @@ about as much as a whole table query. OpenAPI documents the same models (``opena
 A table query (one compiled call, with the short climb where its row just misses validity:
 ``bench/bench_table_query.py``) is answered on the event loop; the full search where the climb
 is not enough (longer: docs/performance.md) runs on a worker thread of the shared pool
-(:meth:`AppState.run_search`), an optimal search and every batch on the heavy requests'
-threads (:meth:`AppState.run_heavy`); their kernels release the GIL. A batch answer is written
-piece by piece.
+(``AppState.run_search``), an optimal search and every batch on the heavy requests' threads
+(``AppState.run_heavy``, :mod:`service.api.state`); their kernels release the GIL. A batch
+answer is written piece by piece.
 """
 
 from __future__ import annotations

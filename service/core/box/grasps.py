@@ -24,7 +24,7 @@ for frames (or symmetry classes) still without a grasp, until enough candidates 
 candidate's grasp posture first, its pre-grasp (and postures) only where that clears the
 plane. The box's 180° symmetries map the four sign choices of one (width axis, approach axis)
 onto each other (the same Q, mirrored hands): ``dedupe`` keeps the best; clearances are
-compared on a grid of ``box_path.CLEARANCE_TIE``, so that round-off does not pick between
+compared on a grid of ``box.search.CLEARANCE_TIE``, so that round-off does not pick between
 mirror images.
 """
 

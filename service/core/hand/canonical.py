@@ -63,7 +63,7 @@ from service.core.hand.model import (
     link_names,
     load_hand,
 )
-from service.core.hand.roles import FINGER_ROLES, N_FINGERS, OPPOSED, THUMB
+from service.core.hand.roles import FINGER_ROLES, N_FINGERS, OPPOSED, THUMB, finger_name
 from service.core.kinematics.rotations import axis_angle_matrix, rpy_matrix
 from service.core.kinematics.tree import kinematics_for, link_poses_of
 
@@ -281,7 +281,8 @@ def hand_arrays(model: HandModel) -> HandArrays:
     thumb = model.finger(FINGER_ROLES[THUMB])
     _require(
         thumb.joints[0] == model.reference_joint,
-        f"the reference joint {model.reference_joint!r} must be the thumb's first joint",
+        f"the reference joint {model.reference_joint!r} must be the {finger_name(THUMB)}'s "
+        "first joint",
     )
     _require(
         len(thumb.functions) >= 3
@@ -425,10 +426,10 @@ def _step_i_distances(arrays: HandArrays) -> FloatArray:
         return np.einsum("nij,j->ni", rot[:, k], arrays.tip_centre[f]) + pos[:, k]
 
     thumb_tip = centre(THUMB)
-    middle_tip = centre(OPPOSED)
-    d_ms = np.linalg.norm(middle_tip - arrays.thumb_pos, axis=1)
+    opposed_tip = centre(OPPOSED)
+    d_ms = np.linalg.norm(opposed_tip - arrays.thumb_pos, axis=1)
     d_ts = np.linalg.norm(thumb_tip - arrays.thumb_pos, axis=1)
-    d_tm = np.linalg.norm(thumb_tip[:, None, :] - middle_tip[None, ::64, :], axis=2)
+    d_tm = np.linalg.norm(thumb_tip[:, None, :] - opposed_tip[None, ::64, :], axis=2)
     return np.array([d_ms.min(), d_ms.max(), d_ts.min(), d_ts.max(), d_tm.max()])
 
 

@@ -1,21 +1,21 @@
 """What a robot needs to execute a grasp answer: three postures and the wrist's approach.
 
-For one solver row (``service.core.solve.ik`` layout, frames in the object frame O) and the hand's
-:class:`~service.core.hand.model.Execution` (clearance m, force N, stiffness N·m/rad):
+For one solver row (:mod:`service.core.solve.layout`, frames in the object frame O) and the
+hand's :class:`~service.core.hand.model.Execution` (clearance m, force N, stiffness N·m/rad):
 
 - **grasp**: the row's joint angles, the fingertips on the faces.
 - **pregrasp**: each grasping finger's flexion joints opened together by one angle δ ≥ 0, the
   reverse of the way they close (the last one closes the way that moves its tip along the pad
-  normal of the contact frame ``structure.py`` derives, the others by their signs in the
-  finger's planar chain), each stopped at its limit. δ is the smallest opening at which the
-  fingertip sphere's surface is at least the clearance from its face's plane (the thumb's
-  x = −w/2, the others' x = +w/2) and none of the finger's turning geometry (the boxes on
-  the links its flexion moves, and its fingertip sphere) meets the object volume
+  normal of the contact frame that :mod:`service.core.hand.canonical` derives, the others by
+  their signs in the finger's planar chain), each stopped at its limit. δ is the smallest
+  opening at which the fingertip sphere's surface is at least the clearance from its face's
+  plane (the thumb's x = −w/2, the others' x = +w/2) and none of the finger's turning geometry
+  (the boxes on the links its flexion moves, and its fingertip sphere) meets the object volume
   V = {|x| ≤ w/2, z ≤ h}, any y: the object continues below the grasp plane z = 0. Found by
-  Newton's method on the tip's gap from the grasp, or where a collision bounds it by a scan
-  in SCAN_STEP cells and bisection to DELTA_TOL (:func:`_search_opening`). Every other joint
-  stays as in the grasp. The clearance achieved is the smallest tip gap over the four
-  fingers, 0 if one still meets V; it is less than asked only where the limits stop a finger.
+  Newton's method on the tip's gap from the grasp, or where a collision bounds it by a scan in
+  SCAN_STEP cells and bisection to DELTA_TOL (:func:`_search_opening`). Every other joint stays
+  as in the grasp. The clearance achieved is the smallest tip gap over the grasping fingers, 0 if
+  one still meets V; it is less than asked only where the limits stop a finger.
 - **squeeze**: the posture to command so that a position-controlled hand (joint torque
   τ = k·(q_command − q)) presses with the requested force: with the fingers held on the faces
   the command error is dq = Jᵀ f / k per finger (DexGraspNet's step), J the positional
@@ -74,7 +74,7 @@ ROOT_TOL = 1e-7  # m: the tip's clearance above the one asked that ends a search
 REACH_TOL = 1e-9  # m: the tip's clearance counts as reached to round-off
 # m: the solver's precision. Geometry that meets the object by less counts as touching, not
 # intersecting: the grasp touches by construction, and LEAP's rounded axes leave its tips up to
-# 0.6 µm off their targets (structure.PARALLEL_TOL).
+# 0.6 µm off their targets (hand.canonical.PARALLEL_TOL).
 CONTACT_TOL = 1e-6
 APPROACH = (0.0, 0.0, -1.0)  # the wrist's approach direction in O
 
@@ -773,8 +773,9 @@ def grasp_postures(
     width: float,
     execution: Execution,
 ) -> Postures:
-    """The postures and approach of one solved row (``ik`` layout, as ``tables.solve_one``
-    and ``service.core.grasp`` produce); ``ValueError`` for an unsolved row."""
+    """The postures and approach of one solved row (:mod:`~service.core.solve.layout`, as
+    ``GraspTable.solve_one`` and ``service.core.grasp`` produce); ``ValueError`` for an
+    unsolved row."""
     kin = kinematics_for(model)
     fa = finger_arrays_for(model)
     clearance, force, stiffness = execution_values(execution)

@@ -66,8 +66,8 @@ def _wrap(a: float) -> float:
 
 
 # The helpers called many times per configuration take a finger's arrays, not the whole
-# HandArrays: numba passes that tuple of ~40 arrays by value, and copying it at every call of a
-# small helper cost more than the helper (2 Newton steps took several times as long with it).
+# HandArrays: numba passes that tuple (every one of its arrays) by value, and copying it at
+# every call of a small helper cost more than the helper itself.
 
 
 @njit(cache=True, nogil=True, inline="always")

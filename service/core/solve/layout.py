@@ -42,9 +42,6 @@ class RowField(NamedTuple):
         at = self.start + self.per_finger * f
         return row[at : at + self.per_finger]  # type: ignore[return-value]
 
-    def at(self, row: Sequence[float], k: int = 0) -> float:
-        return row[self.start + k]
-
 
 def _fields() -> dict[str, RowField]:
     sizes = {  # name: (size, per finger)
@@ -92,6 +89,7 @@ HALLOW = ALLOWED_HEIGHT.start
 STATUS = STATUS_FIELD.start
 INLIM = IN_LIMITS.start
 REF = REFERENCE.start
+QEND = QUALITY.stop
 Q0 = REFERENCE.stop  # the joint angles, in the model's actuated-joint order
 
 

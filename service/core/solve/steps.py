@@ -47,6 +47,7 @@ from service.core.solve.layout import (
     HALLOW,
     INLIM,
     Q0,
+    QEND,
     QUAL,
     REF,
     STATUS,
@@ -66,7 +67,7 @@ def sum_row(m: FloatArray, i: int, v: FloatArray) -> float:
 
 @njit(cache=True, nogil=True)
 def _fail(out: FloatArray, status: int) -> None:
-    out[QUAL : QUAL + 4] = 0.0
+    out[QUAL:QEND] = 0.0
     out[STATUS] = status
     out[INLIM] = 0.0
     out[HALLOW] = 0.0

@@ -1,6 +1,6 @@
 """A table query's whole compiled path in one call: locate the size, solve its row (steps
 ii–vii); where that row is not valid, the short climb from its P_T-C
-(``tables.REFINE_SEARCH``); and, for a valid row, its postures and approach.
+(``grasp_table.REFINE_SEARCH``); and, for a valid row, its postures and approach.
 
 Why one call: from Python, the climb's wrapper alone (a batch search's set-up for one size)
 cost many times its solves, and each compiled entry costs a dispatch.
