@@ -70,6 +70,13 @@ class Settings(BaseSettings):
     build_retry_limit: int = Field(default=8, ge=0)
 
     batch_limit: int = Field(default=10_000, ge=1)  # items per POST /grasp/batch
+    # Request bodies above this many bytes are refused (413 body_too_large) before they are
+    # read. The largest body is a full batch: the longest realistic POST /grasp item (every
+    # field: a 64-character hand, "optimal", object_pose and execution, each of its 12
+    # numbers written with 17 significant digits and an exponent) is about 510 bytes as
+    # compact JSON and 610 pretty-printed, so BATCH_LIMIT = 10,000 of them is 5.2 to 7.1 MB;
+    # 16 MiB leaves more than twice that. Raise it with BATCH_LIMIT.
+    max_body_bytes: int = Field(default=16 * 1024 * 1024, ge=1)
     # Batches and optimal searches run on at most this many threads at once (None: one per
     # CPU); their compiled kernels release the GIL, so table queries are answered meanwhile.
     heavy_threads: int | None = Field(default=None, ge=1)

@@ -16,6 +16,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.telemetry import TelemetryConfig
 
 from service.api import errors
+from service.api.body_limit import BodyLimitMiddleware
 from service.api.docs import install_docs
 from service.api.examples import install_openapi
 from service.api.metrics import Metrics, MetricsMiddleware
@@ -33,8 +34,9 @@ Grasp configurations for multi-fingered hands by wrist-position parameterization
 Every error answers `{"error": code, "message": sentence, "field": name | null}` (schema
 `ErrorBody`): `invalid_json` 400; `invalid_body`, `missing`, `invalid_value`, `out_of_range`,
 `unknown_hand`, `ungraspable` 422; `unauthorized` 401; `admin_disabled` 403; `not_found` 404;
-`build_running`, `conflict` 409; `too_many_items` 413; `no_table`, `warming_up` 503;
-`internal_error` 500.
+`build_running`, `conflict` 409; `too_many_items`, `body_too_large` 413; `no_table`,
+`warming_up` 503; `internal_error` 500. A body over `GRASP_MAX_BODY_BYTES` is refused (413
+`body_too_large`) by every route, before it is read.
 """
 
 
@@ -62,12 +64,14 @@ def create_app(settings: Settings | None = None, *, tune: bool = False) -> FastA
         version="0.1.0",
         description=DESCRIPTION,
         lifespan=lifespan,
-        responses=errors.error_responses(500),  # every route; each lists its own others
+        responses=errors.error_responses(413, 500),  # every route; each lists its own others
         docs_url=None,
         redoc_url=None,
         telemetry=None if settings.opentelemetry else NO_TELEMETRY,
     )
     errors.install_handlers(app)
+    # Inside the metrics (the last added is the outermost): a refused body is counted too.
+    app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
     app.add_middleware(MetricsMiddleware, metrics=metrics, log_requests=settings.access_log)
     for module in (grasp, box, hands, tables, admin, ops):
         app.include_router(module.router)

@@ -10,7 +10,8 @@ invalid_json          400     the body is not JSON (malformed, or another media 
 invalid_body          422     the body is JSON but not an object of the right shape
 missing               422     a required field is absent
 invalid_value         422     wrong type, NaN/±inf, ≤ 0, malformed pose, unknown method
-out_of_range          422     a size beyond the active table's grid (or the 1 m cap)
+out_of_range          422     a size beyond the active table's grid (or the 1 m cap), or one
+                              above ``MAX_LENGTH`` (1000 m) in any body
 unknown_hand          422     ``hand`` in a body names no stored hand (404 in a path)
 ungraspable           422     no valid configuration for this size (``message``: why)
 unauthorized          401     admin call without the right bearer token
@@ -20,6 +21,7 @@ method_not_allowed    405     known route, other method
 build_running         409     a second build while one is queued or running
 conflict              409     activating a set that is not ready, cancelling a finished job
 too_many_items        413     a batch above ``GRASP_BATCH_LIMIT`` items
+body_too_large        413     a body above ``GRASP_MAX_BODY_BYTES``, refused before it is read
 no_table              503     no active table set for the hand (a build is running or needed)
 warming_up            503     the kernels are still being compiled or loaded (``Retry-After``)
 internal_error        500     a bug: logged with its traceback, which never leaves the server
@@ -62,6 +64,7 @@ ErrorCode = Literal[
     "build_running",
     "conflict",
     "too_many_items",
+    "body_too_large",
     "no_table",
     "warming_up",
     "internal_error",
@@ -151,7 +154,7 @@ _REASONS = {
     403: "Admin endpoints are disabled (no GRASP_ADMIN_TOKEN)",
     404: "Not found",
     409: "Conflict with the current state",
-    413: "Too many items",
+    413: "A body over GRASP_MAX_BODY_BYTES, or a batch of too many items",
     422: "Invalid input, or an ungraspable object",
     500: "Internal error",
     503: "Not ready: no active table set, or the kernels are still loading",
@@ -201,6 +204,8 @@ def _sentence(error: Mapping[str, Any], name: str | None, whole: str = "the body
         return f"{what} must be a finite number, got {_describe(value)}"
     if kind == "float_type":
         return f"{what} must be a number, got {_describe(value)}"
+    if kind == "out_of_range":  # a length above schemas.MAX_LENGTH
+        return f"{what} must be at most {ctx.get('le')} m, got {_describe(value)}"
     if kind == "greater_than":
         return f"{what} must be > {ctx.get('gt')}, got {_describe(value)}"
     if kind in ("too_short", "too_long"):
@@ -222,6 +227,21 @@ def _sentence(error: Mapping[str, Any], name: str | None, whole: str = "the body
 
 
 NOT_JSON = "the body must be JSON sent as Content-Type: application/json"
+
+
+def json_error_position(error: Mapping[str, Any], document: str) -> Mapping[str, Any]:
+    """FastAPI's ``json_invalid`` error (Python's parser: its reason in ``ctx``, the character
+    offset last in ``loc``) with the line and column added to the reason, as pydantic's parser
+    (the grasp routes') says them; any other error as it is."""
+    loc = error.get("loc", ())
+    ctx = error.get("ctx") or {}
+    if error.get("type") != "json_invalid" or not loc or type(loc[-1]) is not int:
+        return error
+    pos = min(loc[-1], len(document))
+    line = document.count("\n", 0, pos) + 1
+    column = pos - document.rfind("\n", 0, pos)
+    reason = f"{ctx.get('error', 'malformed JSON')} at line {line} column {column}"
+    return {**error, "ctx": {**ctx, "error": reason}}
 
 
 def validation_failure(errors: Sequence[Mapping[str, Any]]) -> ApiError:
@@ -251,7 +271,10 @@ def validation_error(errors: Sequence[Mapping[str, Any]]) -> Response:
 def _code(name: str | None, first: Mapping[str, Any]) -> ErrorCode:
     if name is None:
         return "invalid_body"
-    return "missing" if first.get("type") == "missing" else "invalid_value"
+    kind = first.get("type")
+    if kind == "missing":
+        return "missing"
+    return "out_of_range" if kind == "out_of_range" else "invalid_value"
 
 
 def item_error(errors: Sequence[Mapping[str, Any]]) -> ApiError:
@@ -287,7 +310,10 @@ def install_handlers(app: FastAPI) -> None:
 
     async def on_validation(request: Request, exc: Exception) -> Response:
         assert isinstance(exc, RequestValidationError)
-        return validation_error(list(exc.errors()) or [{"type": "invalid", "loc": ()}])
+        errors = list(exc.errors()) or [{"type": "invalid", "loc": ()}]
+        if isinstance(exc.body, str):  # FastAPI's own parse: the document, for the position
+            errors[0] = json_error_position(errors[0], exc.body)
+        return validation_error(errors)
 
     async def on_http(request: Request, exc: Exception) -> Response:
         assert isinstance(exc, StarletteHTTPException)

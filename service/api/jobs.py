@@ -38,7 +38,21 @@ from service.store.errors import TableSetImmutable
 from service.store.models import BuildJob, JobState, TableSetStatus
 
 SHUTDOWN_GRACE = 5.0  # s: how long a stopping server waits for its builds to cancel
+
 log = logging.getLogger("service.jobs")
+
+# What "has already ..." says of a job in each end state.
+_ENDED: dict[str, str] = {
+    JobState.SUCCEEDED: "succeeded",
+    JobState.FAILED: "failed",
+    JobState.CANCELLED: "been cancelled",
+}
+
+
+def already_ended(job_id: str, state: str) -> str:
+    """The sentence refusing to cancel a job that has ended in ``state``."""
+    return f"build job {job_id!r} has already {_ENDED.get(state, 'ended')}"
+
 
 # Rebuild parameters → builder options (metres, except workers).
 _OPTIONS = {
@@ -140,7 +154,7 @@ class BuildRunner:
             ended = repository.end_job(session, job_id, JobState.CANCELLED, error=reason)
             job = repository.get_job(session, job_id)
             if not ended:
-                raise ValueError(f"build job {job_id!r} has already {job.state}")
+                raise ValueError(already_ended(job_id, job.state))
             _end_sets(session, job)
         log.info("build cancelled", extra={"job": job_id, "reason": reason})
         proc = self._procs.get(job_id)

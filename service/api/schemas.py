@@ -12,7 +12,16 @@ from dataclasses import dataclass
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, WithJsonSchema, field_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    TypeAdapter,
+    WithJsonSchema,
+    field_validator,
+)
+from pydantic_core import PydanticCustomError
 from typing_extensions import TypedDict
 
 from service.api.errors import ErrorBody
@@ -22,9 +31,29 @@ from service.api.wire import GraspAnswer
 # passes float32 round-off and 4-decimal quaternions, and catches a wrong order or a typo.
 QUATERNION_NORM_TOLERANCE = 1e-3
 
+# The longest length a body may give, m; above it a length is 422 out_of_range naming the field.
+# Far beyond every size the service answers (the tables' grids and the optimal search end at
+# 1 m, service.core.grasp.MAX_OPTIMAL_SIZE; a perceived box's edges may be longer, up to a
+# room's), and small enough that every product and sum of lengths the core forms (a box's
+# volume, its edges in mm) stays far inside float range: 1e308 overflowed them.
+MAX_LENGTH = 1000.0
+
+
+def _at_most_max_length(value: float) -> float:
+    if value > MAX_LENGTH:
+        limit = {"le": f"{MAX_LENGTH:g}"}
+        raise PydanticCustomError("out_of_range", "must be at most {le} m", limit)
+    return value
+
+
 PositiveLength = Annotated[
-    float, Field(strict=True, gt=0, allow_inf_nan=False, description="metres, finite, > 0")
-]
+    float,
+    Field(
+        strict=True, gt=0, allow_inf_nan=False, description="metres, finite, > 0, ≤ 1000",
+        json_schema_extra={"maximum": MAX_LENGTH},
+    ),
+    AfterValidator(_at_most_max_length),
+]  # fmt: skip
 FiniteFloat = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 Vector3 = list[float]
 Method = Literal["table", "optimal"]

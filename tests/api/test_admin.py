@@ -13,7 +13,7 @@ from fastapi.testclient import TestClient
 
 from service.api.app import create_app
 from service.store import db, repository
-from service.store.models import utcnow
+from service.store.models import JobState, utcnow
 from tests.api.conftest import TOKEN, make_settings, serve, wait_for
 from tests.api.minibuild import HAND, REBUILD
 
@@ -141,7 +141,8 @@ def test_one_build_at_a_time_and_cancel(
     assert r.json()["error"] == "cancelled through the API"
     assert client.get(f"/tables/{building}").json()["status"] == "cancelled"
     r = client.post(f"/admin/jobs/{first['id']}/cancel", headers=admin)
-    assert r.status_code == 409 and "already cancelled" in r.json()["message"]
+    assert r.status_code == 409, r.text
+    assert r.json()["message"] == f"build job {first['id']!r} has already been cancelled"
     assert served_version(client) == 1
     # The builder's own SIGTERM handler cannot overwrite the end state, and the counter
     # follows it once the process is reaped.
@@ -208,10 +209,65 @@ def test_bad_rebuild_parameters(shared_client: TestClient, admin: dict[str, str]
         ({"height_min": 0.05, "height_max": 0.01}, "height_min"),
         ({"workers": 0}, "workers"),
         ({"colour": "red"}, "colour"),
+        ({"resolution": 1e-320}, "resolution"),  # a grid of 1e319 samples: was a 500
+        ({"height_max": 1e308}, "height_max"),
+        ({"width_min": 0.01, "width_max": 1e308, "resolution": 1e-300}, "width_max"),
     ):
         r = shared_client.post("/admin/rebuild", json=body, headers=admin)
         assert r.status_code == 422, r.text
         assert r.json()["field"] == field
+    r = shared_client.post("/admin/rebuild", json={"threshold": 1e308}, headers=admin)
+    assert r.json()["error"] == "out_of_range", r.text
+    assert r.json()["message"] == "threshold must be at most 1000 m, got 1e+308"
+    r = shared_client.post("/admin/rebuild", json={"resolution": 1e-320}, headers=admin)
+    assert "a grid of more than 1,000,000 samples" in r.json()["message"]
+
+
+@pytest.mark.parametrize(
+    ("content", "reason"),
+    [
+        (b'{"resolution": }', "Expecting value at line 1 column 16"),
+        (b'{\n  "resolution": 0.01,\n}', "Expecting property name enclosed in double quotes "
+         "at line 3 column 1"),
+    ],
+)  # fmt: skip
+def test_malformed_json_names_where(
+    shared_client: TestClient, admin: dict[str, str], content: bytes, reason: str
+) -> None:
+    headers = {**admin, "Content-Type": "application/json"}
+    r = shared_client.post("/admin/rebuild", content=content, headers=headers)
+    assert r.status_code == 400, r.text
+    assert r.json() == {
+        "error": "invalid_json", "message": f"the body is not valid JSON: {reason}", "field": None
+    }  # fmt: skip
+    # As /grasp words its own (pydantic's parser): the reason, then where.
+    r = shared_client.post("/grasp", content=b'{"height": }', headers=headers)
+    assert r.json()["message"] == (
+        "the body is not valid JSON: expected value at line 1 column 12"
+    ), r.text
+
+
+def test_cancelling_an_ended_job_says_how_it_ended(seeded_url: str, admin: dict[str, str]) -> None:
+    factory = db.make_session_factory(db.make_engine(seeded_url))
+    ended = {}
+    for state in ("succeeded", "failed", "cancelled"):
+        with factory.begin() as session:
+            job_id = repository.create_job(session, HAND, {}).id
+            assert repository.end_job(session, job_id, JobState(state), error="test")
+        ended[state] = job_id
+    with serve(make_settings(seeded_url), warm=False) as client:
+        for state, said in (
+            ("succeeded", "has already succeeded"),
+            ("failed", "has already failed"),
+            ("cancelled", "has already been cancelled"),
+        ):
+            r = client.post(f"/admin/jobs/{ended[state]}/cancel", headers=admin)
+            assert r.status_code == 409, r.text
+            assert r.json() == {
+                "error": "conflict",
+                "message": f"build job {ended[state]!r} {said}",
+                "field": None,
+            }
 
 
 def test_activate_unknown_version_is_404(shared_client: TestClient, admin: dict[str, str]) -> None:

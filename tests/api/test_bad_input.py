@@ -3,11 +3,19 @@ field and the reason, never a 5xx."""
 
 from __future__ import annotations
 
+import asyncio
 import json
+import warnings
+from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
+
+from service.api.body_limit import BodyLimitMiddleware
+from service.settings import Settings
+from tests.api.conftest import TOKEN, _copy, make_settings, serve
 
 GOOD = {"height": 0.02, "width": 0.04}
 POSE = {"position": [0.0, 0.0, 0.5], "orientation": [0.0, 0.0, 0.0, 1.0]}
@@ -40,7 +48,10 @@ CASES: list[tuple[str, Any, int, str, str | None, str]] = [
     ("negative width", with_(width=-1), 422, "invalid_value", "width", "> 0"),
     ("zero height", with_(height=0), 422, "invalid_value", "height", "> 0"),
     ("zero width", with_(width=0.0), 422, "invalid_value", "width", "> 0"),
-    ("huge height", with_(height=1e300), 422, "out_of_range", "height", "grid"),
+    ("huge height", with_(height=1e300), 422, "out_of_range", "height", "at most 1000 m"),
+    ("overflowing width", with_(width=1e308), 422, "out_of_range", "width", "got 1e+308"),
+    ("beyond the grid, within bounds", with_(height=999.0), 422, "out_of_range", "height",
+     "grid"),
     ("huge integer", with_(width=10**400), 422, "invalid_value", "width", "digits"),
     ("beyond grid height", with_(height=0.071), 422, "out_of_range", "height", "0.07 m"),
     ("beyond grid width", with_(width=0.0199), 422, "out_of_range", "width", "0.02 m"),
@@ -212,3 +223,144 @@ def test_bad_read_requests(shared_client: TestClient, path: str, status: int, co
 def test_wrong_method_is_405(shared_client: TestClient) -> None:
     r = shared_client.get("/grasp")
     assert r.status_code == 405 and r.json()["error"] == "method_not_allowed"
+
+
+# --- sizes that would overflow ----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("method", ["table", "optimal"])
+def test_overflowing_sizes_are_out_of_range_without_a_warning(
+    shared_client: TestClient, method: str
+) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a RuntimeWarning in the route would be a 500
+        for field in ("height", "width"):
+            r = shared_client.post("/grasp", json=with_(**{field: 1e308}, method=method))
+            check_error(r, 422, "out_of_range", field, f"{field} must be at most 1000 m")
+        r = shared_client.post("/grasp/batch", json={"items": [with_(height=1e308)]})
+    assert r.status_code == 200, r.text
+    (result,) = r.json()["results"]
+    assert result["status"] == 422 and result["error"]["error"] == "out_of_range"
+    assert result["error"]["field"] == "height"
+
+
+# --- a bounded body ---------------------------------------------------------------------------
+
+LIMIT = 400  # bytes: a /grasp body fits, a batch of a few items does not
+JSON_TYPE = {"Content-Type": "application/json"}
+
+
+def padded(body: Any, size: int) -> bytes:
+    """``body`` as JSON of exactly ``size`` bytes (trailing spaces are valid JSON)."""
+    data = json.dumps(body).encode()
+    assert len(data) <= size
+    return data + b" " * (size - len(data))
+
+
+@pytest.fixture(scope="module")
+def limited_client(
+    seeded_template: Path, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[TestClient]:
+    url = _copy(seeded_template, tmp_path_factory.mktemp("limited") / "grasp.db")
+    with serve(make_settings(url, max_body_bytes=LIMIT)) as c:
+        yield c
+
+
+def _refused_requests(client: TestClient) -> float:
+    """How many requests /metrics counts as refused before routing (413, route unmatched)."""
+    for line in client.get("/metrics").text.splitlines():
+        if line.startswith('grasp_http_requests_total{method="POST",route="unmatched",'
+                           'status="413"}'):  # fmt: skip
+            return float(line.split()[-1])
+    return 0.0
+
+
+def test_a_body_one_byte_over_the_limit_is_413_before_any_route_runs(
+    limited_client: TestClient,
+) -> None:
+    c = limited_client
+    r = c.post("/grasp", content=padded(GOOD, LIMIT), headers=JSON_TYPE)
+    assert r.status_code == 200, r.text  # exactly the limit is taken
+    before = _refused_requests(c)
+    admin = {**JSON_TYPE, "Authorization": f"Bearer {TOKEN}"}
+    for path, body, headers in (
+        ("/grasp", GOOD, JSON_TYPE),
+        ("/grasp/batch", {"items": [GOOD]}, JSON_TYPE),
+        ("/grasp/box", {"box": {"size": [0.03, 0.1, 0.16], "pose": POSE}}, JSON_TYPE),
+        ("/admin/rebuild", {"resolution": 0.01}, admin),  # would start a build
+        ("/hands/allegro_right/forward_kinematics", {}, JSON_TYPE),
+    ):
+        r = c.post(path, content=padded(body, LIMIT + 1), headers=headers)
+        assert r.status_code == 413, (path, r.text)
+        assert r.json() == {
+            "error": "body_too_large",
+            "message": f"the body is {LIMIT + 1:,} bytes; this server takes at most "
+            f"{LIMIT:,} (GRASP_MAX_BODY_BYTES)",
+            "field": None,
+        }
+    # Refused before routing (the metrics' route is the router's: unmatched), so no route ran:
+    # no build was started either.
+    assert _refused_requests(c) == before + 5
+    assert c.app.state.grasp.runner.children() == []
+    assert c.get("/healthz").status_code == 200
+
+
+def test_a_chunked_body_over_the_limit_is_413(limited_client: TestClient) -> None:
+    def chunks(data: bytes) -> Iterator[bytes]:  # no Content-Length: Transfer-Encoding chunked
+        yield from (data[k : k + 64] for k in range(0, len(data), 64))
+
+    r = limited_client.post("/grasp", content=chunks(padded(GOOD, LIMIT)), headers=JSON_TYPE)
+    assert r.status_code == 200, r.text  # read here, then handed to the route as it came
+    assert r.json()["height"] == GOOD["height"]
+    r = limited_client.post("/grasp", content=chunks(padded(GOOD, LIMIT + 1)), headers=JSON_TYPE)
+    assert r.status_code == 413, r.text
+    assert r.json()["error"] == "body_too_large" and r.json()["field"] is None
+    assert "at least 401 bytes" in r.json()["message"]
+
+
+def _run_asgi(middleware: BodyLimitMiddleware, headers: list[tuple[bytes, bytes]],
+              chunks: list[bytes]) -> tuple[int, list[dict[str, Any]]]:  # fmt: skip
+    """Call ``middleware`` with a request streaming ``chunks``; how many were read, and what
+    it sent."""
+    read = 0
+    sent: list[dict[str, Any]] = []
+
+    async def receive() -> dict[str, Any]:
+        nonlocal read
+        read += 1
+        return {"type": "http.request", "body": chunks[read - 1], "more_body": read < len(chunks)}
+
+    async def send(message: Any) -> None:
+        sent.append(message)
+
+    scope = {"type": "http", "method": "POST", "path": "/grasp", "headers": headers}
+    asyncio.run(middleware(scope, receive, send))  # type: ignore[arg-type]
+    return read, sent
+
+
+def test_the_limit_reads_no_more_of_a_body_than_it_must() -> None:
+    async def app(scope: Any, receive: Any, send: Any) -> None:
+        raise AssertionError("the app ran")
+
+    limit = BodyLimitMiddleware(app, max_bytes=1000)
+    chunks = [b"x" * 100] * 50  # 5,000 bytes in 50 chunks
+    read, sent = _run_asgi(limit, [(b"content-length", b"5000")], chunks)
+    assert read == 0 and sent[0]["status"] == 413  # refused unread
+    read, sent = _run_asgi(limit, [(b"transfer-encoding", b"chunked")], chunks)
+    assert read == 11 and sent[0]["status"] == 413  # stopped at the chunk that passed 1,000
+    assert json.loads(sent[1]["body"])["error"] == "body_too_large"
+
+
+def test_the_default_limit_fits_the_largest_batch() -> None:
+    """The reasoning of ``Settings.max_body_bytes``'s default: ``batch_limit`` of the longest
+    realistic item, pretty-printed, fit with room to spare."""
+    number = -1.2345678901234567e-05  # the longest a float64 is written
+    item = {
+        "height": number, "width": number, "hand": "h" * 64, "method": "optimal",
+        "object_pose": {"position": [number] * 3, "orientation": [number] * 4},
+        "execution": {"clearance": number, "force": number, "stiffness": number},
+    }  # fmt: skip
+    fields = Settings.model_fields
+    batch = {"items": [item] * fields["batch_limit"].default}
+    largest = len(json.dumps(batch, indent=2))
+    assert 2 * largest < fields["max_body_bytes"].default

@@ -288,6 +288,19 @@ def test_non_finite_sizes_are_refused(shared_client: TestClient) -> None:
     assert r.status_code == 422 and r.json()["field"].startswith("box.size")
 
 
+@pytest.mark.parametrize(("size", "edge"), [([1e308, 1e308, 1e308], 0), ([0.03, 0.1, 1e307], 2)])
+def test_overflowing_sizes_are_out_of_range_without_a_warning(
+    shared_client: TestClient, recwarn: pytest.WarningsRecorder, size: list[float], edge: int
+) -> None:
+    # 1e308 mm is infinite: it answered "the box inf × inf × inf mm" and NumPy warned.
+    r = shared_client.post("/grasp/box", json={"box": {**GOOD_BOX, "size": size}})
+    assert r.status_code == 422, r.text
+    body = r.json()
+    assert body["error"] == "out_of_range" and body["field"] == "box.size", body
+    assert body["message"].startswith(f"box.size[{edge}] must be at most 1000 m, got 1e+30")
+    assert [str(w.message) for w in recwarn if issubclass(w.category, RuntimeWarning)] == []
+
+
 def test_each_contact_is_the_fingertip_of_its_role(shared_client: TestClient) -> None:
     """The answer's contacts are keyed by the hand model's finger roles: each role's
     ``fingertip_centre`` is where the URDF puts the sphere of that role's finger, and its

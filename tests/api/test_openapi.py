@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
 from typing import Any, get_args
 
 import pytest
@@ -12,6 +15,8 @@ from service.api.errors import ErrorBody, ErrorCode
 from service.api.schemas import GraspBatchRequest, GraspBatchResponse, GraspRequest
 from service.api.wire import GraspAnswer
 from tests.api.conftest import make_settings
+
+REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
@@ -68,14 +73,36 @@ def test_error_codes_are_an_enum_and_examples_fit(spec: dict[str, Any]) -> None:
 @pytest.mark.parametrize(
     ("path", "method", "statuses"),
     [
-        ("/grasp", "post", {"200", "400", "422", "500", "503"}),
+        ("/grasp", "post", {"200", "400", "413", "422", "500", "503"}),
         ("/grasp/batch", "post", {"200", "400", "413", "422", "500", "503"}),
-        ("/healthz", "get", {"200", "500"}),
-        ("/readyz", "get", {"200", "500", "503"}),
-        ("/admin/rebuild", "post", {"202", "400", "401", "403", "409", "422", "500"}),
+        ("/healthz", "get", {"200", "413", "500"}),
+        ("/readyz", "get", {"200", "413", "500", "503"}),
+        ("/admin/rebuild", "post", {"202", "400", "401", "403", "409", "413", "422", "500"}),
     ],
 )
 def test_routes_list_the_statuses_they_answer(
     spec: dict[str, Any], path: str, method: str, statuses: set[str]
 ) -> None:
     assert set(_operation(spec, path, method)["responses"]) == statuses
+
+
+def test_the_app_and_its_openapi_build_without_a_warning() -> None:
+    """Neither the app (every router, schema and TypeAdapter of the service) nor the builder's
+    modules nor the OpenAPI document warn, pydantic's ``UnsupportedFieldAttributeWarning``
+    (a ``Field()`` attribute in a place it has no effect) included. In a fresh interpreter:
+    a module's schemas are built, and warn, once, when it is first imported."""
+    code = "\n".join(
+        [
+            "import warnings",
+            "warnings.simplefilter('error')",
+            "import offline.cli",
+            "from service.api.app import create_app",
+            "from service.settings import Settings",
+            "create_app(Settings(database_url='sqlite://')).openapi()",
+        ]
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=300
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stderr == ""

@@ -39,14 +39,22 @@ def _check_bounds(body: RebuildRequest) -> None:
             )  # fmt: skip
     # The builder's defaults where a value is omitted: heights and widths 1..200 mm, 1 mm.
     step = body.resolution or 0.001
-    n_h = int(((body.height_max or 0.2) - (body.height_min or 0.001)) / step) + 1
-    n_w = int(((body.width_max or 0.2) - (body.width_min or 0.001)) / step) + 1
-    if n_h * n_w > MAX_GRID_SAMPLES:
-        raise ApiError(
-            422, "invalid_value",
-            f"resolution {step} m makes a grid of {n_h * n_w:,} samples; at most "
-            f"{MAX_GRID_SAMPLES:,} (25 times the paper's 40,000)", "resolution",
-        )  # fmt: skip
+    steps = (
+        ((body.height_max or 0.2) - (body.height_min or 0.001)) / step,
+        ((body.width_max or 0.2) - (body.width_min or 0.001)) / step,
+    )  # floats, infinite for a step tiny enough (1e-320 m): compared before int() takes them
+    if all(n < MAX_GRID_SAMPLES for n in steps):
+        samples = (int(steps[0]) + 1) * (int(steps[1]) + 1)
+        if samples <= MAX_GRID_SAMPLES:
+            return
+        grid = f"{samples:,}"
+    else:
+        grid = f"more than {MAX_GRID_SAMPLES:,}"
+    raise ApiError(
+        422, "invalid_value",
+        f"resolution {step} m makes a grid of {grid} samples; at most "
+        f"{MAX_GRID_SAMPLES:,} (25 times the paper's 40,000)", "resolution",
+    )  # fmt: skip
 
 
 @router.post(
