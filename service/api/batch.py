@@ -115,7 +115,7 @@ def grasp_batch(
 # compiled kernel): table queries waited far past their target (``bench/bench_load.py``).
 YIELD_EVERY = 4
 
-# Bytes per piece of a batch answer (a 10,000-item answer is ~40 MB).
+# Bytes per piece of a batch answer (a 10,000-item answer is tens of MB).
 CHUNK_BYTES = 1 << 18
 
 
@@ -124,7 +124,7 @@ def batch_chunks(results: list[Serialised]) -> list[bytes]:
     envelope by the schema around the serialised results.
 
     Why pieces: the event loop writes a response to its socket in one call per piece, and a
-    40 MB one in one piece (with the copies h11 and asyncio make of it) held the loop, and every
+    large one in one piece (with the copies h11 and asyncio make of it) held the loop, and every
     table query waiting on it, long enough to show in their latency; one join of them all held
     the GIL as long."""
     succeeded = sum(1 for _, status, _ in results if status == 200)

@@ -143,7 +143,7 @@ def get_samples(
 def get_map(version: Version, session: SessionDep, request: Request) -> Response:
     """Every sample on the [height, width] grid, with the build's physics checks: what the
     viewer's map draws (regions as the paper's Fig. 8, Q as its Fig. 9). Gzipped when the
-    client accepts it (a 1 mm grid is 1.2 MB of JSON, 60 kB gzipped)."""
+    client accepts it (a 1 mm grid's JSON compresses well)."""
     table_set = repository.get_table_set(session, version)
     gzipped = "gzip" in request.headers.get("accept-encoding", "").lower()
     return map_response(session, table_set, gzipped)

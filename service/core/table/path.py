@@ -3,10 +3,10 @@ ii–vii); where that row is not valid, the short climb from its P_T-C
 (``grasp_table.REFINE_SEARCH``); and, for a valid row, its postures and approach.
 
 Why one call: from Python, the climb's wrapper alone (a batch search's set-up for one size)
-cost many times its solves, and each compiled entry costs a dispatch.
+cost more than its solves, and each compiled entry costs a dispatch.
 Why the table's arrays travel packed in a one-item ``numba.typed.List``: numba unboxes every
 array it is handed at every call, and the table, the hand's solver, kinematics and finger
-arrays are about 50 arrays (on a slow machine as much per call as the computation); a typed
+arrays are dozens of arrays (unboxing them can cost as much as the computation); a typed
 list is handed over as one object, for a fraction of that. ``bench/bench_http.py`` measures the
 route (docs/performance.md).
 """
@@ -43,7 +43,7 @@ def pack(
 ) -> Any:
     """The arrays :func:`table_solve_postures` reads, as its one-item typed list. Made in
     compiled code, which numba caches: made from Python, a typed list of this type compiles
-    its methods in every process, which takes several times as long as loading them cached."""
+    its methods in every process, which takes longer than loading them cached."""
     packed = List()
     packed.append((table, hand, decay, kinematics, fingers))
     return packed
