@@ -10,7 +10,7 @@
 ARG BASE_IMAGE=python:3.11.11-slim-bookworm
 
 # ---------------------------------------------------------------------------------------------
-# tools: pip and the build backend, from their lock, in a virtual environment of their own: they
+# tools: pip, uv and the build backend, from their lock, in a virtual environment of their own: they
 # install and build the project but are not shipped (the serving environment has no pip).
 FROM ${BASE_IMAGE} AS tools
 
@@ -24,7 +24,8 @@ RUN python -m venv /opt/tools \
 
 # ---------------------------------------------------------------------------------------------
 # deps: the serving environment from requirements/runtime.txt alone (every version pinned, every
-# file's sha256 checked), so that this large, slow layer is rebuilt only when the lock changes.
+# file's sha256 checked), so that this large, slow layer is rebuilt only when the lock changes;
+# installed by uv (from the tools' lock; pip where uv cannot reach PyPI).
 # Then trimmed of what serving and building never load: the test suites of numpy, scipy, numba
 # and llvmlite (65 MB, named one by one: a package that imports its own tests at run time is
 # not among them), and the symbols of the packages' own shared objects (strip --strip-unneeded,
@@ -41,8 +42,10 @@ RUN apt-get update \
 COPY requirements/runtime.txt /tmp/runtime.txt
 SHELL ["/bin/bash", "-o", "pipefail", "-c"]
 RUN python -m venv --without-pip /opt/venv \
-    && /opt/tools/bin/pip --python /opt/venv/bin/python install --require-hashes \
-        -r /tmp/runtime.txt \
+    && { /opt/tools/bin/uv pip install --no-cache --python /opt/venv/bin/python \
+             --require-hashes -r /tmp/runtime.txt \
+         || /opt/tools/bin/pip --python /opt/venv/bin/python install --require-hashes \
+             -r /tmp/runtime.txt; } \
     && site="$(/opt/venv/bin/python -c 'import sysconfig; print(sysconfig.get_path("purelib"))')" \
     && for pkg in numpy scipy numba llvmlite; do \
          find "$site/$pkg" -depth -type d -name tests -exec rm -rf {} +; \
@@ -109,8 +112,7 @@ ENV PATH=/opt/venv/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/
 # rebuilds only from here). A tiny build then runs every kernel the server and the builder use,
 # so that the image carries their compiled cache (/opt/numba-cache, read-only, named by a digest
 # of its files): the entrypoint copies it to the /data volume (see
-# scripts/container-entrypoint.sh), where a new container loads it in a second instead of
-# compiling for ~30 s.
+# scripts/container-entrypoint.sh), where a new container loads it instead of compiling it.
 COPY --from=deps /opt/venv /opt/venv
 COPY --from=app /opt/grasp /opt/grasp
 SHELL ["/bin/bash", "-o", "pipefail", "-c"]

@@ -2,9 +2,11 @@
 
 Each run clones this repository's HEAD into a new folder (so no .venv, no database and no
 compiled-kernel cache), runs ``scripts/serve.sh`` there with an empty ``NUMBA_CACHE_DIR`` and
-no other help, and waits for ``GET /readyz`` to answer 200; then it stops the server (SIGTERM)
-and starts it again in the same folder (the restart: no install, kernels cached, table set
-stored). Nothing but the clock is measured; pip may use its own download cache.
+no other help, and waits for ``GET /readyz`` to answer 200; then it asks one ``POST /grasp`` and
+one ``POST /grasp/box`` (their times, and the server's count of kernels compiled or loaded after
+ready, which should stay 0), stops the server (SIGTERM) and starts it again in the same folder
+(the restart: no install, kernels cached, table set stored). pip and uv may use their own
+download caches (a machine that never installed the locks downloads them as well).
 
     .venv/bin/python bench/bench_first_run.py [--runs 3] [--timeout 1800]
 """
@@ -44,8 +46,55 @@ def _get(url: str) -> tuple[int | None, dict[str, object] | None]:
         return None, None
 
 
+GRASP = {"height": 0.03, "width": 0.05}
+BOX = {
+    "box": {"size": [0.03, 0.1, 0.16],
+            "pose": {"position": [0.5, 0, 0.08], "orientation": [0, 0, 0, 1]}},
+    "support": {"normal": [0, 0, 1], "offset": 0.0},
+    "max_candidates": 3,
+}  # fmt: skip
+
+
+def _post(url: str, body: dict[str, object]) -> tuple[int, float]:
+    """POST ``body``; the status and the seconds the answer took."""
+    request = urllib.request.Request(
+        url, json.dumps(body).encode(), {"content-type": "application/json"}
+    )
+    start = time.perf_counter()
+    try:
+        with urllib.request.urlopen(request, timeout=60) as r:
+            r.read()
+            status = r.status
+    except urllib.error.HTTPError as exc:
+        status = exc.code
+    return status, time.perf_counter() - start
+
+
+def _kernel_loads_after_ready(base: str) -> float | None:
+    with urllib.request.urlopen(base + "/metrics", timeout=5) as r:
+        for line in r.read().decode().splitlines():
+            if line.startswith("grasp_kernel_loads_after_ready_total"):
+                return float(line.split()[1])
+    return None
+
+
+def first_answers(base: str) -> dict[str, object]:
+    """The first POST /grasp and POST /grasp/box after ready: status, seconds, and whether
+    any kernel was compiled or loaded for them (the server's own counter)."""
+    grasp = _post(base + "/grasp", GRASP)
+    box = _post(base + "/grasp/box", BOX)
+    return {
+        "grasp_status": grasp[0],
+        "grasp_s": grasp[1],
+        "box_status": box[0],
+        "box_s": box[1],
+        "kernel_loads_after_ready": _kernel_loads_after_ready(base),
+    }
+
+
 def serve_until_ready(folder: Path, cache: Path, timeout: float) -> dict[str, object]:
-    """Start scripts/serve.sh in ``folder``; seconds to /healthz and to /readyz, then stop."""
+    """Start scripts/serve.sh in ``folder``; seconds to /healthz and to /readyz and the first
+    answers, then stop."""
     port = _free_port()
     env = {**os.environ, "GRASP_PORT": str(port), "NUMBA_CACHE_DIR": str(cache)}
     env.pop("GRASP_DATABASE_URL", None)
@@ -57,6 +106,7 @@ def serve_until_ready(folder: Path, cache: Path, timeout: float) -> dict[str, ob
     )  # fmt: skip
     base = f"http://127.0.0.1:{port}"
     alive = ready = None
+    answers: dict[str, object] | None = None
     last: object = None
     try:
         while time.monotonic() - start < timeout and proc.poll() is None:
@@ -65,6 +115,7 @@ def serve_until_ready(folder: Path, cache: Path, timeout: float) -> dict[str, ob
                 alive = time.monotonic() - start
             if status == 200:
                 ready = time.monotonic() - start
+                answers = first_answers(base)
                 break
             last = body
             time.sleep(0.5)
@@ -72,7 +123,12 @@ def serve_until_ready(folder: Path, cache: Path, timeout: float) -> dict[str, ob
         os.killpg(proc.pid, signal.SIGTERM)
         proc.wait(timeout=60)
         log.close()
-    return {"listening_s": alive, "ready_s": ready, "last_not_ready": None if ready else last}
+    return {
+        "listening_s": alive,
+        "ready_s": ready,
+        "first_answers": answers,
+        "last_not_ready": None if ready else last,
+    }
 
 
 def main() -> None:

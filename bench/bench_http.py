@@ -1,12 +1,13 @@
 """HTTP benchmark: POST /grasp against a trivial FastAPI endpoint, batches, server memory.
 
-Why a script and not a test: figures depend on the machine; the target is a ratio, POST /grasp
-throughput ≥ 80% of an endpoint that only validates a two-float pydantic body, both served by
-uvicorn with one worker and the same settings, measured in the same run. Run from the
+Why a script and not a test: figures depend on the machine, so POST /grasp's throughput is
+compared with an endpoint that only validates a two-float pydantic body, both served by uvicorn
+with one worker and the same settings, measured in the same run (and, with ``--fallback``, with
+POST /grasp on uvicorn's pure-Python loop and parser). Run from the
 repository root::
 
     .venv/bin/python bench/bench_http.py [--requests 20000] [--connections 16] [--rounds 3]
-                                         [--constant]
+                                         [--constant] [--fallback]
 
 It builds the default table set (the paper's grid, 40,000 samples) with the
 offline builder into a temporary SQLite store, starts
@@ -252,6 +253,12 @@ def main() -> None:
         action="store_true",
         help="also serve POST /grasp with one constant answer: its HTTP path without the core",
     )
+    parser.add_argument(
+        "--fallback",
+        action="store_true",
+        help="also serve POST /grasp on uvicorn's pure-Python stack (GRASP_LOOP=asyncio, "
+        "GRASP_HTTP=h11): the production stack (uvloop, httptools) before and after",
+    )
     parser.add_argument("--serve-trivial", type=int, metavar="PORT", help=argparse.SUPPRESS)
     parser.add_argument("--serve-constant", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -290,6 +297,14 @@ def main() -> None:
                     {**env, "GRASP_PORT": str(servers["constant"])},
                     servers["constant"],
                 )
+            if args.fallback:
+                servers["grasp-h11"] = free_port()
+                procs["grasp-h11"] = start(
+                    [sys.executable, "-m", "service"],
+                    {**env, "GRASP_PORT": str(servers["grasp-h11"]), "GRASP_LOOP": "asyncio",
+                     "GRASP_HTTP": "h11"},
+                    servers["grasp-h11"],
+                )  # fmt: skip
             sizes = feasible_sizes(ours_port, 64)
             bodies = [request("/grasp", json.dumps(s).encode()) for s in sizes]
             pids = {name: proc.pid for name, proc in procs.items()}
@@ -326,13 +341,15 @@ def main() -> None:
         p50, p99 = lat[len(lat) // 2] * 1e3, lat[int(len(lat) * 0.99)] * 1e3
         cpu = statistics.median(r["cpu_us"] for r in runs)
         print(
-            f"  {name:>8}: {rps:8.0f} req/s (rounds {each})  p50 {p50:.2f} ms  p99 {p99:.2f} ms"
+            f"  {name:>9}: {rps:8.0f} req/s (rounds {each})  p50 {p50:.2f} ms  p99 {p99:.2f} ms"
             f"  server CPU {cpu:.0f} us/request  statuses {statuses}  RSS {memory[name]:.0f} MB"
         )
-    print(
-        f"  ratio POST /grasp / trivial: {summary['grasp'] / summary['trivial']:.1%} "
-        f"(target >= 80%)"
-    )
+    print(f"  ratio POST /grasp / trivial: {summary['grasp'] / summary['trivial']:.1%}")
+    if args.fallback:
+        print(
+            f"  uvloop + httptools / asyncio + h11 (POST /grasp): "
+            f"{summary['grasp'] / summary['grasp-h11']:.2f}x"
+        )
     if args.constant:
         cpu = {n: statistics.median(r["cpu_us"] for r in results[n]) for n in results}
         print(

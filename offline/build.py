@@ -36,7 +36,8 @@ from service.store import db, repository
 from service.store.models import JobState, TableSetStatus
 
 log = logging.getLogger("offline.build")
-SWEEP_SHARE = 0.8  # of the job's progress: the sweep dominates a build's time
+KERNEL_SHARE = 0.02  # of the job's progress: loading the kernels (compiling, on a cold cache)
+SWEEP_SHARE = 0.8  # of the job's progress, up to the end of the sweep: it dominates a build
 __all__ = ["BuildCancelled", "BuildParams", "BuildRejected", "run_build"]
 
 
@@ -265,16 +266,21 @@ def _build_and_publish(
 ) -> dict[str, Any]:
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    beat(0.0, "loading the compiled kernels (compiling them takes about half a minute at first)")
-    timings["kernels_s"] = warm_kernels(model)
-    beat(0.0, "sweeping the grid")
+    beat(0.0, "loading the compiled kernels")
+    timings["kernels_s"] = warm_kernels(
+        model, on_step=lambda p: beat(KERNEL_SHARE * p.done / p.total, p.describe(),
+                                      milestone=False),
+    )  # fmt: skip
+    beat(KERNEL_SHARE, "sweeping the grid")
     sw = sweep(
         params.grid,
         model,
         params.quality,
         params.search,
         workers=params.workers,
-        progress=lambda fraction, phase: beat(SWEEP_SHARE * fraction, phase, milestone=False),
+        progress=lambda fraction, phase: beat(
+            KERNEL_SHARE + (SWEEP_SHARE - KERNEL_SHARE) * fraction, phase, milestone=False
+        ),
         height_margin=params.height_margin,
         limit_margin=params.limit_margin,
     )

@@ -1,5 +1,5 @@
-"""``python -m offline``: solve one object, build table sets, list, activate, report, and
-import or export hands."""
+"""``python -m offline``: solve one object, build table sets, list, activate, report, export
+and import table sets, ship them, and import or export hands."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from typing import Any
 from offline.cli_defaults import default_hand
 from offline.cli_hands import add_hand_commands
 from offline.cli_tables import add_table_commands
+from offline.cli_transfer import add_transfer_commands
 from offline.extras import MissingExtra, require_figures
 from service.api.wire import to_wire
 from service.core.answer import grasp_answers
@@ -99,6 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
     solve.set_defaults(func=_cmd_solve)
     add_table_commands(sub)
     add_hand_commands(sub)
+    add_transfer_commands(sub)
     return parser
 
 

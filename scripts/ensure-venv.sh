@@ -33,12 +33,19 @@ if [ -f "$stamp" ]; then
 fi
 echo "installing the project into .venv (${extras:-no extras}, $lock);" \
   "pip's output is in .venv/pip.log" >&2
-# pip and setuptools first (the project installs without build isolation, so nothing unpinned is
-# fetched for its build); --require-hashes also refuses a lock missing any dependency.
-if ! { .venv/bin/python -m pip install --require-hashes -r requirements/build.txt \
-       && .venv/bin/python -m pip install --require-hashes -r "$lock" \
-       && .venv/bin/python -m pip install --no-deps --no-build-isolation -e . ; } \
-     > .venv/pip.log 2>&1; then
+# pip, setuptools and uv first (the project installs without build isolation, so nothing
+# unpinned is fetched for its build); --require-hashes also refuses a lock missing any dependency.
+# uv installs the lock (several times faster than pip: docs/performance.md, bench_first_run);
+# where it cannot (it reads PyPI, not a machine's pip.conf mirrors), pip installs the same lock.
+install() {
+  .venv/bin/python -m pip install --require-hashes -r requirements/build.txt || return 1
+  if ! .venv/bin/uv pip install --python .venv/bin/python --require-hashes -r "$lock"; then
+    echo "uv could not install $lock; pip installs it instead" >&2
+    .venv/bin/python -m pip install --require-hashes -r "$lock" || return 1
+  fi
+  .venv/bin/python -m pip install --no-deps --no-build-isolation -e .
+}
+if ! install > .venv/pip.log 2>&1; then
   tail -n 40 .venv/pip.log >&2
   echo "installing failed; the whole log is .venv/pip.log" >&2
   exit 1

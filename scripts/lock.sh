@@ -6,7 +6,7 @@
 # and dev locks pin the same versions) and writes, each with every file's sha256:
 #   requirements/runtime.txt  the dependencies and the container extra (the image, serve.sh)
 #   requirements/dev.txt      every extra: dev, report, container (test.sh)
-#   requirements/build.txt    pip and the build backend (setuptools) the installs use
+#   requirements/build.txt    pip, uv and the build backend (setuptools) the installs use
 # and a digest of pyproject.toml's declarations on top (scripts/lock_digest.py), which
 # scripts/ensure-venv.sh and tests/deploy compare. uv comes from PyPI into a cached virtual
 # environment ($XDG_CACHE_HOME/grasp-service), pinned here; an installed uv on PATH is not used,
@@ -39,11 +39,11 @@ export_lock() {  # export_lock FILE uv-export-arguments...
 }
 export_lock requirements/runtime.txt --extra container
 export_lock requirements/dev.txt --all-extras
-# pip and the build backend: not part of the project's graph, compiled on their own (keeping
+# pip, uv (the installs' fast path: scripts/ensure-venv.sh) and the build backend: not part of the project's graph, compiled on their own (keeping
 # their pins unless --upgrade, like the rest).
-build_in=$(python3 -c 'import tomllib
+build_in=$(python3 -c 'import sys, tomllib
 requires = tomllib.load(open("pyproject.toml", "rb"))["build-system"]["requires"]
-print("\n".join(["pip", *requires]))')
+print("\n".join(["pip", f"uv=={sys.argv[1]}", *requires]))' "$uv_version")
 "$uv" pip compile - --quiet --generate-hashes --no-header --python-version 3.11 \
   "${upgrade[@]}" -o requirements/build.txt <<<"$build_in"
 python3 scripts/lock_digest.py stamp requirements/build.txt

@@ -1,10 +1,11 @@
 """``python -m service``: migrate the store and serve (uvicorn, ``GRASP_*`` settings).
 
-On an empty store the first start migrates, starts the default build (``GRASP_BUILD_ON_START``)
-and answers 503 until its table set is active. With ``GRASP_WORKERS`` > 1 the store is
-migrated and the kernels compiled (into numba's cache) once here, before the workers start;
-each worker then asks for the default build, and job creation's lock lets exactly one of them
-start it.
+On an empty store the first start migrates, imports the default hand's shipped table set
+(``GRASP_SHIPPED_TABLES``), or where it cannot, starts the default build
+(``GRASP_BUILD_ON_START``) and answers 503 until its table set is active. With
+``GRASP_WORKERS`` > 1 the store is migrated, the shipped sets imported and the kernels
+compiled (into numba's cache) once here, before the workers start; each worker then asks for
+the default build, and job creation's lock lets exactly one of them start it.
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ def main() -> None:
         "log_config": None,  # keep the logging configured above
         "access_log": False,  # the app logs requests itself when GRASP_ACCESS_LOG is set
         "log_level": settings.log_level,
+        "loop": settings.loop,
+        "http": settings.http,
     }
     if settings.workers == 1:
         from service.api.app import create_app
@@ -36,6 +39,14 @@ def main() -> None:
     from service.store import db
 
     db.upgrade_to_head(settings.database_url)
+    if settings.shipped_tables:  # once here, not by every worker at once
+        from service.shipped_tables import import_shipped_sets
+        from service.store import repository
+
+        factory = db.make_session_factory(db.make_engine(settings.database_url))
+        with factory.begin() as session:
+            repository.sync_shipped_hands(session)
+        import_shipped_sets(factory, settings.build_order())
     # Compiled into numba's cache once here, so that every worker loads its kernels quickly
     # from it, before it accepts requests, instead of compiling them side by side.
     warm_kernels(settings.default_hand)

@@ -31,6 +31,10 @@ class Settings(BaseSettings):
     host: str = "127.0.0.1"
     port: int = Field(default=8000, ge=0, le=65535)
     workers: int = Field(default=1, ge=1)
+    # uvicorn's event loop and HTTP parser: auto takes uvloop and httptools (installed with the
+    # service), asyncio and h11 are the pure-Python fallback.
+    loop: Literal["auto", "asyncio", "uvloop"] = "auto"
+    http: Literal["auto", "h11", "httptools"] = "auto"
     log_level: Literal["critical", "error", "warning", "info", "debug"] = "info"
     # json: one JSON object per line (for log collectors); plain: one readable line per record.
     log_format: Literal["json", "plain"] = "json"
@@ -44,6 +48,9 @@ class Settings(BaseSettings):
 
     # The hand of requests that name none (any stored hand: shipped or imported).
     default_hand: str = "allegro_right"
+    # A hand of the build order (the default hand, then build_hands) with no active table set
+    # imports its shipped set (service/tablesets/) at start, when this code would build it so.
+    shipped_tables: bool = True
     # First start with no active table set for the default hand: start its build.
     build_on_start: bool = True
     # With build_on_start, after the default hand: build each of these hands that has no active

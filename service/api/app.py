@@ -7,6 +7,8 @@ The lifespan migrates the store and loads the active table sets before the first
 
 from __future__ import annotations
 
+import asyncio
+import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from functools import partial
@@ -26,6 +28,8 @@ from service.api.state import AppState
 from service.api.viewer import install_viewer
 from service.logs import configure_logging
 from service.settings import Settings, get_settings
+
+log = logging.getLogger("service")
 
 DESCRIPTION = """\
 Grasp configurations for multi-fingered hands by wrist-position parameterization
@@ -54,6 +58,8 @@ def create_app(settings: Settings | None = None, *, tune: bool = False) -> FastA
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         state = await run_in_threadpool(partial(AppState.start, settings, metrics, tune=tune))
         app.state.grasp = state
+        loop = type(asyncio.get_running_loop())
+        log.info("event loop", extra={"loop": f"{loop.__module__}.{loop.__qualname__}"})
         try:
             yield
         finally:

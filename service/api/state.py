@@ -1,12 +1,13 @@
 """The running service: store, in-memory tables, kernels, build runner and the background poller.
 
 Created by the app's lifespan (``AppState.start``), nothing at import. Start-up order: migrate
-the store (Alembic), write the shipped hands into it, fail jobs whose builder died while no
-server watched, read the stored hands and load the active table sets, start the default build
-if nothing is served (``GRASP_BUILD_ON_START``), start compiling (or loading) the kernels in a
-thread, then poll: every ``GRASP_TABLE_POLL_SECONDS`` reap finished or dead builds, pick up
-newly stored hands and newly active sets (a build finishing, a rollback, a build or a hand
-import run from the CLI by another process), start the default build again when it failed
+the store (Alembic), write the shipped hands into it, import the shipped table set of each hand
+of the build order that has none active (``service.shipped_tables``), fail jobs whose builder
+died while no server watched, read the stored hands and load the active table sets, start the
+default build if nothing is served (``GRASP_BUILD_ON_START``), start compiling (or loading) the
+kernels in a thread, then poll: every ``GRASP_TABLE_POLL_SECONDS`` reap finished or dead
+builds, pick up newly stored hands and newly active sets (a build finishing, a rollback, a build
+or a hand import run from the CLI by another process), start the default build again when it failed
 (:mod:`service.api.autobuild`) and then, one at a time, the builds of the ``GRASP_BUILD_HANDS``
 that have no table set. The service is ready once its kernels are and the default hand has a
 table set.
@@ -36,7 +37,9 @@ from service.api.served import HandContext, HandRegistry, KnownHand, ServedTable
 from service.api.table_cache import TableCache
 from service.core.hand.model import HandModel
 from service.core.warmup import KernelLoadWatch, is_warm, warm_kernels
+from service.core.warmup import progress as kernel_progress
 from service.settings import Settings
+from service.shipped_tables import import_shipped_sets
 from service.store import db, repository
 from service.store.errors import JobAlreadyRunning
 from service.store.models import utcnow
@@ -85,6 +88,8 @@ class AppState:
             changed = repository.sync_shipped_hands(session)
         if changed:
             log.info("shipped hands written to the store", extra={"hands": changed})
+        if settings.shipped_tables:
+            import_shipped_sets(state.factory, settings.build_order())
         state.runner.reap()
         state.tables.refresh()
         state._check_build_hands()
@@ -232,8 +237,8 @@ class AppState:
         raise ApiError(
             503,
             "warming_up",
-            "the server is loading its compiled kernels (compiling them takes about half a "
-            "minute on a CPU it has not run on before); retry shortly",
+            f"the server is loading its compiled kernels: {kernel_progress().describe()}; "
+            "retry shortly",
             headers={"Retry-After": "5"},
         )
 

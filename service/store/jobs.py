@@ -69,7 +69,7 @@ def create_job(
     the transaction first takes the database's write lock (SQLite) or an advisory lock
     (PostgreSQL), so two concurrent requests cannot both see "no build" and both insert.
     """
-    _lock_job_creation(session)
+    lock_job_creation(session)
     busy = running_job(session)
     if busy is not None:
         raise JobAlreadyRunning(busy.id)
@@ -88,7 +88,9 @@ def create_job(
 JOB_LOCK_KEY = 0x6A6F6273  # any constant: names the advisory lock of job creation
 
 
-def _lock_job_creation(session: Session) -> None:
+def lock_job_creation(session: Session) -> None:
+    """Serialise this transaction with every other that creates a job or imports a table set
+    (until it ends)."""
     dialect = session.get_bind().dialect.name
     if dialect == "postgresql":
         session.execute(text("SELECT pg_advisory_xact_lock(:key)"), {"key": JOB_LOCK_KEY})

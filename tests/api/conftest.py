@@ -39,6 +39,7 @@ def make_settings(url: str, **overrides: Any) -> Settings:
         "database_url": url,
         "admin_token": TOKEN,
         "build_on_start": False,
+        "shipped_tables": False,  # tests seed or build their own (test_shipped_tables: imports)
         "table_poll_seconds": 0.05,
         "build_command": [sys.executable, FAKE_BUILDER],
         "cancel_grace_seconds": 1.0,

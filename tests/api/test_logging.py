@@ -174,6 +174,7 @@ def test_the_server_and_its_builder_log_one_format(tmp_path: Path) -> None:
         "GRASP_PORT": str(port),
         "GRASP_BUILD_RESOLUTION": "0.01",
         "GRASP_BUILD_WORKERS": "1",
+        "GRASP_SHIPPED_TABLES": "false",  # the builder's log is the point
         "GRASP_TABLE_POLL_SECONDS": "0.1",
     }
     out, err = tmp_path / "server.out", tmp_path / "server.err"

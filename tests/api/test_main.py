@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 import httpx
+import pytest
 
 from service.store import db, repository
 from tests.api.conftest import FAKE_BUILDER, KERNEL_TIMEOUT, wait_for
@@ -38,6 +39,7 @@ def service(url: str, log: Path, **env: str) -> Iterator[Server]:
         "GRASP_PORT": str(port),
         "GRASP_BUILD_COMMAND": json.dumps([sys.executable, FAKE_BUILDER]),
         "GRASP_TABLE_POLL_SECONDS": "0.1",
+        "GRASP_SHIPPED_TABLES": "false",  # these tests are about builds
         "FAKE_BUILD_MODE": "succeed",
         "FAKE_BUILD_SECONDS": "1.0",
         **env,
@@ -81,6 +83,22 @@ def test_first_start_migrates_builds_and_serves(empty_url: str, tmp_path: Path) 
     lines = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
     messages = {line["msg"] for line in lines}
     assert {"service started", "build started", "table set active"} <= messages
+
+
+@pytest.mark.parametrize(
+    ("loop", "http", "module"), [("auto", "auto", "uvloop"), ("asyncio", "h11", "asyncio")]
+)
+def test_the_production_http_stack_and_its_pure_python_fallback_serve(
+    seeded_url: str, tmp_path: Path, loop: str, http: str, module: str
+) -> None:
+    log = tmp_path / "server.log"
+    with service(seeded_url, log, GRASP_LOOP=loop, GRASP_HTTP=http) as server:
+        wait_for(lambda: _get(server.base, "/readyz") == 200, timeout=120)
+        r = httpx.post(f"{server.base}/grasp", json=QUERY)
+        assert r.status_code == 200 and r.json()["valid"], r.text
+    lines = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
+    (used,) = [line["loop"] for line in lines if line["msg"] == "event loop"]
+    assert used.split(".")[0] == module, used
 
 
 def _children(pid: int) -> list[int]:
@@ -169,6 +187,23 @@ def test_several_workers_on_an_empty_store_start_exactly_one_first_build(tmp_pat
         jobs = repository.recent_jobs(session, "allegro_right", 10)
     engine.dispose()
     assert [j.state for j in jobs] == ["succeeded"], [(j.state, j.error) for j in jobs]
+
+
+def test_several_workers_on_an_empty_store_import_the_shipped_set_once(tmp_path: Path) -> None:
+    """GRASP_WORKERS=2 with the shipped tables: the parent imports the default hand's set
+    before the workers start; both serve it, and nothing is built."""
+    fresh = f"sqlite:///{tmp_path / 'fresh' / 'grasp.db'}"
+    log = tmp_path / "server.log"
+    with service(fresh, log, GRASP_WORKERS="2", GRASP_SHIPPED_TABLES="true") as server:
+        wait_for(lambda: _get(server.base, "/readyz") == 200, timeout=120)
+    engine = db.make_engine(fresh)
+    with db.make_session_factory(engine)() as session:
+        sets = repository.list_table_sets(session, "allegro_right")
+        jobs = repository.recent_jobs(session, "allegro_right", 10)
+    engine.dispose()
+    assert [(s.status, s.job_id) for s in sets] == [("ready", None)], log.read_text()[-3000:]
+    assert jobs == []
+    assert "imported the shipped table set" in log.read_text()
 
 
 def test_no_kernel_is_compiled_or_loaded_after_ready(seeded_url: str) -> None:

@@ -295,11 +295,14 @@ def test_image_serves_read_only_unprivileged_stops_gracefully_and_keeps_store_an
         return Container(engine, name)
 
     try:
-        # 1. First start on an empty volume: migrate, build the default table set, serve; the
-        # root is read-only, the kernel cache was seeded onto the volume.
+        # 1. First start on an empty volume: migrate, import the default hand's shipped table
+        # set (no build), serve; the root is read-only, the kernel cache was seeded onto the
+        # volume.
         first = run(names[0])
         ready_s = first.wait_ready(base_url, FIRST_READY_TIMEOUT_S)
-        print(f"first /readyz after {ready_s:.1f} s (includes the default build)")
+        print(f"first /readyz after {ready_s:.1f} s (imports the shipped table set)")
+        assert not _builds_running(first), f"a build runs: {_builds_running(first)}"
+        assert "imported the shipped table set" in first.logs(), first.logs()
         status, _ = _http("GET", base_url + "/healthz")
         assert status == 200
         answer = _grasp(base_url)

@@ -3,8 +3,8 @@ install lean; the image's version label is pyproject.toml's version.
 
 Deterministic: nothing here asks an index. Staleness is the digest each lock records of
 pyproject.toml's dependency declarations (scripts/lock_digest.py); completeness of each lock's
-dependency closure is pip's --require-hashes (scripts/ensure-venv.sh, the Dockerfile), which
-refuses a lock missing any dependency.
+dependency closure is uv's and pip's --require-hashes (scripts/ensure-venv.sh, the Dockerfile),
+which refuse a lock missing any dependency.
 """
 
 from __future__ import annotations
@@ -100,9 +100,13 @@ def test_each_lock_pins_a_version_every_declared_requirement_accepts(
     assert problems == [], f"requirements/{lock}: {problems}; run {REFRESH}"
 
 
-def test_the_build_lock_pins_pip_and_the_build_backend() -> None:
+def test_the_build_lock_pins_pip_uv_and_the_build_backend() -> None:
     pinned = pins("build.txt")
     assert "pip" in pinned
+    # uv installs the locks (scripts/ensure-venv.sh), the one scripts/lock.sh resolves with
+    lock_script = (REPO_ROOT / "scripts" / "lock.sh").read_text()
+    (uv_version,) = re.findall(r'^uv_version="([^"]+)"', lock_script, re.MULTILINE)
+    assert str(pinned["uv"][0]) == uv_version, pinned.get("uv")
     for text in PYPROJECT["build-system"]["requires"]:
         req = Requirement(text)
         name = canonicalize_name(req.name)

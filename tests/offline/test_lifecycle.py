@@ -70,7 +70,7 @@ def fast_beats(monkeypatch: pytest.MonkeyPatch) -> None:
 def _slow_kernels(monkeypatch: pytest.MonkeyPatch, before: object = None, seconds: float = 3.0):  # type: ignore[no-untyped-def]
     """Make the kernel phase last ``seconds`` (as a cold compile does), calling ``before``."""
 
-    def slow(hand: str) -> float:
+    def slow(hand: str, on_step: object = None) -> float:
         if callable(before):
             before()
         time.sleep(seconds)
