@@ -139,19 +139,19 @@ def import_shipped_sets(factory: sessionmaker[Session], hands: list[str]) -> dic
         entry = shipped.get(hand)
         if entry is None:
             continue
+        with factory() as session:  # a restart: served already, no lock taken
+            if repository.active_version(session, hand) is not None:
+                continue
+            why = why_not_usable(entry, repository.get_hand(session, hand).model_json)
+        if why is not None:
+            log.warning("shipped table set not imported", extra={"hand": hand, "reason": why})
+            continue
+        data: TableSetFile = read_table_set_file(entry.path)
         with factory.begin() as session:
             # Replicas or workers starting together: one imports, the others then see it.
             lock_job_creation(session)
             if repository.active_version(session, hand) is not None:
                 continue
-            why = why_not_usable(entry, repository.get_hand(session, hand).model_json)
-            if why is not None:
-                log.warning(
-                    "the shipped table set is not used: building instead",
-                    extra={"hand": hand, "reason": why},
-                )
-                continue
-            data: TableSetFile = read_table_set_file(entry.path)
             imported[hand] = import_table_set(session, data)
         log.info("imported the shipped table set", extra={"hand": hand, "version": imported[hand]})
     return imported

@@ -14,3 +14,10 @@ def pytest_configure(config: pytest.Config) -> None:
     from service.core.warmup import warm_kernels
 
     warm_kernels("allegro_right")
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The container tests first: they are the longest file (an image build, several
+    starts), so a worker starts on them while the other takes the rest, rather than one
+    worker starting them last."""
+    items.sort(key=lambda item: 0 if item.get_closest_marker("container") else 1)

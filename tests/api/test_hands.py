@@ -172,7 +172,8 @@ def test_build_hands_are_built_after_the_default_hand_once_each(
             found = jobs()
             return found if len(found) == 3 and found[-1][1] == "failed" else None
 
-        done = wait_for(three_ended)
+        # three builder processes one after the other: each starts Python and the store
+        done = wait_for(three_ended, timeout=90)
         assert [hand for hand, _ in done] == [SHIPPED, "leap_right", "allegro_left"]
         for _ in range(5):  # none is built again, and the unknown hand never
             time.sleep(0.1)
