@@ -15,4 +15,4 @@ fi
 .venv/bin/ruff check .
 .venv/bin/ruff format --check .
 .venv/bin/mypy service offline
-.venv/bin/python -m pytest -n 2 --dist loadfile --durations=25 "$@"
+.venv/bin/python -m pytest -n 2 --dist loadfile --no-loadscope-reorder --durations=25 "$@"

@@ -17,7 +17,18 @@ def pytest_configure(config: pytest.Config) -> None:
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """The container tests first: they are the longest file (an image build, several
-    starts), so a worker starts on them while the other takes the rest, rather than one
-    worker starting them last."""
-    items.sort(key=lambda item: 0 if item.get_closest_marker("container") else 1)
+    """Files in the order xdist's workers take them (``--no-loadscope-reorder``): the container
+    tests first, as they are the longest file (an image build, several starts) and few tests,
+    which xdist's own order (most tests first) runs last, on one worker while the other waits;
+    then the others, most tests first."""
+    counts: dict[str, int] = {}
+    for item in items:
+        counts[item.path.as_posix()] = counts.get(item.path.as_posix(), 0) + 1
+    container = {i.path.as_posix() for i in items if i.get_closest_marker("container")}
+    order = {id(item): k for k, item in enumerate(items)}
+
+    def key(item: pytest.Item) -> tuple[int, int, str, int]:
+        path = item.path.as_posix()
+        return (0 if path in container else 1, -counts[path], path, order[id(item)])
+
+    items.sort(key=key)

@@ -248,8 +248,11 @@ class _HelperSpawn(event.Listener):
             stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self.stderr,
         )  # fmt: skip
         assert self.process.stdin is not None
-        with self.process.stdin:
-            self.process.stdin.write(self.hand.to_json().encode())
+        try:
+            with self.process.stdin:
+                self.process.stdin.write(self.hand.to_json().encode())
+        except OSError:  # it died at once: wait() says how, and its steps compile here
+            pass
         _progress.helper = True
 
     def on_end(self, ev: event.Event) -> None:
