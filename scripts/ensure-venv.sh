@@ -39,11 +39,15 @@ echo "installing the project into .venv (${extras:-no extras}, $lock);" \
 # where it cannot (it reads PyPI, not a machine's pip.conf mirrors), pip installs the same lock.
 install() {
   .venv/bin/python -m pip install --require-hashes -r requirements/build.txt || return 1
-  if ! .venv/bin/uv pip install --python .venv/bin/python --require-hashes -r "$lock"; then
+  # --compile-bytecode as pip does: where PYTHONDONTWRITEBYTECODE is set, nothing else would,
+  # and every start would compile every imported module again
+  if ! .venv/bin/uv pip install --python .venv/bin/python --compile-bytecode --require-hashes \
+       -r "$lock"; then
     echo "uv could not install $lock; pip installs it instead" >&2
     .venv/bin/python -m pip install --require-hashes -r "$lock" || return 1
   fi
-  .venv/bin/python -m pip install --no-deps --no-build-isolation -e .
+  .venv/bin/python -m pip install --no-deps --no-build-isolation -e . || return 1
+  .venv/bin/python -m compileall -q service offline migrations  # the project's own, likewise
 }
 if ! install > .venv/pip.log 2>&1; then
   tail -n 40 .venv/pip.log >&2

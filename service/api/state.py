@@ -1,16 +1,16 @@
 """The running service: store, in-memory tables, kernels, build runner and the background poller.
 
 Created by the app's lifespan (``AppState.start``), nothing at import. Start-up order: migrate
-the store (Alembic), write the shipped hands into it, import the shipped table set of each hand
-of the build order that has none active (``service.shipped_tables``), fail jobs whose builder
-died while no server watched, read the stored hands and load the active table sets, start the
-default build if nothing is served (``GRASP_BUILD_ON_START``), start compiling (or loading) the
-kernels in a thread, then poll: every ``GRASP_TABLE_POLL_SECONDS`` reap finished or dead
-builds, pick up newly stored hands and newly active sets (a build finishing, a rollback, a build
-or a hand import run from the CLI by another process), start the default build again when it failed
-(:mod:`service.api.autobuild`) and then, one at a time, the builds of the ``GRASP_BUILD_HANDS``
-that have no table set. The service is ready once its kernels are and the default hand has a
-table set.
+the store (Alembic), write the shipped hands into it, read the stored hands and load the active
+table sets, start compiling (or loading) the kernels in a thread, meanwhile import the shipped
+table set of each hand of the build order that has none active (``service.shipped_tables``),
+fail jobs whose builder died while no server watched, load the new sets, start the default build
+if nothing is served (``GRASP_BUILD_ON_START``), then poll: every ``GRASP_TABLE_POLL_SECONDS``
+reap finished or dead builds, pick up newly stored hands and newly active sets (a build
+finishing, a rollback, a build or a hand import run from the CLI by another process), start the
+default build again when it failed (:mod:`service.api.autobuild`) and then, one at a time, the
+builds of the ``GRASP_BUILD_HANDS`` that have no table set. The service is ready once its
+kernels are and the default hand has a table set.
 """
 
 from __future__ import annotations
@@ -88,7 +88,12 @@ class AppState:
             changed = repository.sync_shipped_hands(session)
         if changed:
             log.info("shipped hands written to the store", extra={"hands": changed})
-        if settings.shipped_tables:
+        state.tables.refresh()  # the hands, for the kernels' warm-up
+        if is_warm(settings.default_hand):  # another app of this process did it already
+            state._warm()
+        else:  # not joined at stop: a compile cannot be interrupted, and a stop must be quick
+            threading.Thread(target=state._warm, name="kernel-warmup", daemon=True).start()
+        if settings.shipped_tables:  # while the kernels load (or compile)
             import_shipped_sets(state.factory, settings.build_order())
         state.runner.reap()
         state.tables.refresh()
@@ -98,11 +103,7 @@ class AppState:
         state._read_outlook()
         if settings.build_on_start:
             state.start_next_build()
-        if is_warm(settings.default_hand):  # another app of this process did it already
-            state._warm()
-        else:  # not joined at stop: a compile cannot be interrupted, and a stop must be quick
-            threading.Thread(target=state._warm, name="kernel-warmup", daemon=True).start()
-            state.kernels_ready.wait(settings.kernel_wait_seconds)
+        state.kernels_ready.wait(settings.kernel_wait_seconds)
         state._poller = threading.Thread(target=state._poll, name="table-poller", daemon=True)
         state._poller.start()
         log.info(
