@@ -41,12 +41,15 @@ install() {
   .venv/bin/python -m pip install --require-hashes -r requirements/build.txt || return 1
   # --compile-bytecode as pip does: where PYTHONDONTWRITEBYTECODE is set, nothing else would,
   # and every start would compile every imported module again
-  if ! .venv/bin/uv pip install --python .venv/bin/python --compile-bytecode --require-hashes \
-       -r "$lock"; then
+  if .venv/bin/uv pip install --python .venv/bin/python --compile-bytecode --require-hashes \
+       -r "$lock" \
+     && .venv/bin/uv pip install --python .venv/bin/python --no-deps --no-build-isolation -e .
+  then :
+  else
     echo "uv could not install $lock; pip installs it instead" >&2
     .venv/bin/python -m pip install --require-hashes -r "$lock" || return 1
+    .venv/bin/python -m pip install --no-deps --no-build-isolation -e . || return 1
   fi
-  .venv/bin/python -m pip install --no-deps --no-build-isolation -e . || return 1
   .venv/bin/python -m compileall -q service offline migrations  # the project's own, likewise
 }
 if ! install > .venv/pip.log 2>&1; then
