@@ -226,11 +226,15 @@ def test_an_ungraspable_size_shows_its_reason_and_no_hand(viewer: Page, server: 
     assert message.inner_text() == f"{error['error']}: {error['message']}"
     assert "error" in str(message.get_attribute("class"))
     assert viewer.hand_mask().mean() < 0.001  # the object alone
-    # the one console line: Chromium's own note of the 422 answer, not a script error
-    assert viewer.problems == [
+    # the console lines: Chromium's own note of each 422 answer, not a script error (one per
+    # refused request: on an idle machine the height alone, 70 mm at the default width, is
+    # asked and refused too, before the width changes)
+    note = (
         "console error: Failed to load resource: the server responded with a status of 422 "
         "(Unprocessable Entity)"
-    ]
+    )
+    assert viewer.problems and set(viewer.problems) == {note}, viewer.problems
+    assert len(viewer.problems) <= 2, viewer.problems
 
 
 def test_the_page_opens_on_the_services_default_hand(
