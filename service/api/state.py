@@ -1,17 +1,16 @@
 """The running service: store, in-memory tables, kernels, build runner and the background poller.
 
-Created by the app's lifespan (``AppState.start``), nothing at import. Start-up order: start
-compiling (or loading) the kernels in a thread, with a shipped hand (the longest part of a first
-start; every hand gives them the same argument types), meanwhile migrate the store (Alembic),
-write the shipped hands into it, import the shipped table set of each hand of the build order
-that has none active (``service.shipped_tables``), fail jobs whose builder died while no server
-watched, read the stored hands and load the active table sets, start the default build if
-nothing is served (``GRASP_BUILD_ON_START``), then poll: every ``GRASP_TABLE_POLL_SECONDS`` reap
-finished or dead builds, pick up newly stored hands and newly active sets (a build finishing, a
-rollback, a build or a hand import run from the CLI by another process), start the default build
-again when it failed (:mod:`service.api.autobuild`) and then, one at a time, the builds of the
-``GRASP_BUILD_HANDS`` that have no table set. The service is ready once its kernels are and the
-default hand has a table set.
+Created by the app's lifespan (``AppState.start``), nothing at import. Start-up order: migrate
+the store (Alembic), write the shipped hands into it, read the stored hands and load the active
+table sets, start compiling (or loading) the kernels in a thread, meanwhile import the shipped
+table set of each hand of the build order that has none active (``service.shipped_tables``),
+fail jobs whose builder died while no server watched, load the new sets, start the default build
+if nothing is served (``GRASP_BUILD_ON_START``), then poll: every ``GRASP_TABLE_POLL_SECONDS``
+reap finished or dead builds, pick up newly stored hands and newly active sets (a build
+finishing, a rollback, a build or a hand import run from the CLI by another process), start the
+default build again when it failed (:mod:`service.api.autobuild`) and then, one at a time, the
+builds of the ``GRASP_BUILD_HANDS`` that have no table set. The service is ready once its
+kernels are and the default hand has a table set.
 """
 
 from __future__ import annotations
@@ -36,7 +35,7 @@ from service.api.jobs import BuildRunner
 from service.api.metrics import Metrics
 from service.api.served import HandContext, HandRegistry, KnownHand, ServedTable
 from service.api.table_cache import TableCache
-from service.core.hand.model import HandModel, available_hands, load_hand
+from service.core.hand.model import HandModel
 from service.core.warmup import KernelLoadWatch, is_warm, warm_kernels
 from service.core.warmup import progress as kernel_progress
 from service.settings import Settings
@@ -83,18 +82,18 @@ class AppState:
         its own) the process is tuned for serving: see :func:`tune_for_serving`."""
         if tune:
             tune_for_serving()
-        state = cls(settings, db.make_engine(settings.database_url), metrics, tune=tune)
-        # The kernels first (the longest part of a first start), the store meanwhile.
-        if is_warm(state._warm_model().name):  # another app of this process did it already
-            state._warm()
-        else:  # not joined at stop: a compile cannot be interrupted, and a stop must be quick
-            threading.Thread(target=state._warm, name="kernel-warmup", daemon=True).start()
         db.upgrade_to_head(settings.database_url)
+        state = cls(settings, db.make_engine(settings.database_url), metrics, tune=tune)
         with state.factory.begin() as session:
             changed = repository.sync_shipped_hands(session)
         if changed:
             log.info("shipped hands written to the store", extra={"hands": changed})
-        if settings.shipped_tables:
+        state.tables.refresh()  # the hands, for the kernels' warm-up
+        if is_warm(settings.default_hand):  # another app of this process did it already
+            state._warm()
+        else:  # not joined at stop: a compile cannot be interrupted, and a stop must be quick
+            threading.Thread(target=state._warm, name="kernel-warmup", daemon=True).start()
+        if settings.shipped_tables:  # while the kernels load (or compile)
             import_shipped_sets(state.factory, settings.build_order())
         state.runner.reap()
         state.tables.refresh()
@@ -107,8 +106,6 @@ class AppState:
         state.kernels_ready.wait(settings.kernel_wait_seconds)
         state._poller = threading.Thread(target=state._poll, name="table-poller", daemon=True)
         state._poller.start()
-        if tune and state.kernels_ready.is_set():
-            gc.freeze()  # the tables, loaded after the kernels (the warm-up froze what it saw)
         log.info(
             "service started",
             extra={"tables": state.tables.versions(), "database": _safe_url(settings)},
@@ -206,12 +203,15 @@ class AppState:
     # --- kernels ---------------------------------------------------------------------------
 
     def _warm_model(self) -> HandModel:
-        """The hand the kernels are warmed with: the default one if it is shipped, else the
-        first shipped one (every hand gives the kernels the same argument types, so any would
-        do), from the package: no store is needed yet."""
-        shipped = available_hands()
-        return load_hand(self.settings.default_hand if self.settings.default_hand in shipped
-                         else shipped[0])  # fmt: skip
+        """The hand the kernels are warmed with: the default one (every hand gives the kernels
+        the same argument types, so any would do)."""
+        known = self.hands.get(self.settings.default_hand)
+        if known is not None:
+            return known.model
+        names = self.hands.names()
+        if not names:
+            raise RuntimeError("the store has no hand the solver can use")
+        return self.hands.hands()[names[0]].model
 
     def _warm(self) -> None:
         try:
