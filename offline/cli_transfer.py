@@ -67,14 +67,16 @@ def ship(hands: list[str], workers: int | None = None) -> dict[str, Any]:
     from offline.build import BuildParams, run_build
 
     entries = []
+    digest = build_digest()
     with tempfile.TemporaryDirectory() as scratch:
         url = f"sqlite:///{scratch}/ship.db"
+        factory = _factory(url)
         for hand in hands:
-            version, summary = run_build(BuildParams(hand=hand, workers=workers), url)
+            params = BuildParams(hand=hand, workers=workers)
+            version, summary = run_build(params, url)
             path = SHIPPED_DIR / f"{hand}.npz"
-            factory = _factory(url)
             with factory() as session:
-                size = export_table_set(session, version, path, {"build_digest": build_digest()})
+                size = export_table_set(session, version, path, {"build_digest": digest})
                 table_set = repository.get_table_set(session, version)
                 hand_sha256 = table_set.hand_sha256
             stats = summary["stats"]
@@ -84,13 +86,13 @@ def ship(hands: list[str], workers: int | None = None) -> dict[str, Any]:
                     "file": path.name,
                     "sha256": file_sha256(path),
                     "size": size,
-                    "build_digest": build_digest(),
+                    "build_digest": digest,
                     "hand_sha256": hand_sha256,
                     "summary": {
                         "n_feasible": stats["q_ratio_grid"].get("n", 0),
                         "n_regions": stats["n_regions"],
                         "physics_held_fraction": stats.get("physics_held_fraction"),
-                        "params": BuildParams(hand=hand).as_dict() | {"workers": None},
+                        "params": params.as_dict() | {"workers": None},  # not in the result
                     },
                 }
             )

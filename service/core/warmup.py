@@ -86,8 +86,9 @@ def probe_table(hand: HandModel) -> GraspTable:
 _warm: set[str] = set()  # hands warmed in this process: compiled code is the process's
 _warm_lock = threading.Lock()
 # The steps a helper process compiles on another core while this one compiles the rest: the
-# two largest after the table solve (their kernels inline the whole solver, so neither waits
-# for the other's code), which together take about as long as everything else.
+# two largest after the table look-up. Both also call the look-up's and the search's kernels,
+# which the helper then compiles for itself; of the splits measured, this one balances the
+# two processes best.
 HELPER_STEPS = ("a grasp with its postures", "a box's grasps")
 SETUP_STEP = "the hand's constants and a probe table"  # every process runs it first
 
