@@ -8,6 +8,8 @@ scripts/ensure-venv.sh runs it before any virtual environment exists.
 
     python3 scripts/lock_digest.py check        # exit 1, naming the refresh, when a lock is stale
     python3 scripts/lock_digest.py stamp FILE   # (scripts/lock.sh) write the header into FILE
+    python3 scripts/lock_digest.py entry NAME FILE  # (scripts/ensure-venv.sh) NAME's pin in
+                                                    # FILE with its hashes, as a lock of its own
 """
 
 from __future__ import annotations
@@ -76,6 +78,20 @@ def stamp(lock: Path) -> None:
     lock.write_text(HEADER + f"{PREFIX}{digest()}\n\n" + "".join(body))
 
 
+def entry(name: str, lock: Path) -> str:
+    """The requirement of ``name`` in ``lock``: its pin line and its ``--hash`` continuation
+    lines (empty when the lock does not pin it)."""
+    lines: list[str] = []
+    for line in lock.read_text().splitlines():
+        if lines:
+            if not line.startswith((" ", "\t")):
+                break
+            lines.append(line)
+        elif line.split("==", 1)[0].strip().lower() == name.lower() and "==" in line:
+            lines.append(line)
+    return "".join(f"{line}\n" for line in lines)
+
+
 def main(argv: list[str]) -> int:
     if argv[:1] == ["check"]:
         stale = stale_locks()
@@ -90,6 +106,10 @@ def main(argv: list[str]) -> int:
     if argv[:1] == ["stamp"] and len(argv) == 2:
         stamp(Path(argv[1]))
         return 0
+    if argv[:1] == ["entry"] and len(argv) == 3:
+        text = entry(argv[1], Path(argv[2]))
+        sys.stdout.write(text)
+        return 0 if text else 1
     print(__doc__, file=sys.stderr)
     return 2
 

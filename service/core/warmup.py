@@ -85,11 +85,11 @@ def probe_table(hand: HandModel) -> GraspTable:
 
 _warm: set[str] = set()  # hands warmed in this process: compiled code is the process's
 _warm_lock = threading.Lock()
-# The steps a helper process compiles on another core while this one compiles the rest: the
-# two largest after the table look-up. Both also call the look-up's and the search's kernels,
-# which the helper then compiles for itself; of the splits measured, this one balances the
-# two processes best.
-HELPER_STEPS = ("a grasp with its postures", "a box's grasps")
+# The step a helper process compiles on another core while this one compiles the rest: the
+# box search, the largest. It also calls the look-up's and the postures' kernels, which the
+# helper then compiles for itself; of the splits measured (docs/performance.md,
+# bench_first_run), this one finishes first.
+HELPER_STEPS = ("a box's grasps",)
 SETUP_STEP = "the hand's constants and a probe table"  # every process runs it first
 
 
@@ -210,12 +210,12 @@ def _run_online_path(
     steps = _steps(hand)
     global _progress
     _progress = WarmupProgress(total=len(steps), started=time.monotonic())
-    spawn = _HelperSpawn(hand) if helper else None
+    spawn = _HelperSpawn(hand, start_helper=helper)  # also tells compiling from loading
     try:
         for name, run in steps:
             if only is not None and name not in only and name != SETUP_STEP:
                 continue
-            if spawn is not None and name in HELPER_STEPS:
+            if name in HELPER_STEPS:
                 spawn.wait()  # its kernels are in the cache now (or, if it failed, compile here)
             _progress.step = name
             run()
@@ -224,24 +224,25 @@ def _run_online_path(
             if on_step is not None:
                 on_step(progress())
     finally:
-        if spawn is not None:
-            spawn.stop()
+        spawn.stop()
     return time.perf_counter() - start
 
 
 class _HelperSpawn(event.Listener):
-    """Starts the helper process at the first compile this process does (a warm cache never
-    compiles, so a restart starts no process), and waits for it."""
+    """Marks the progress as compiling at the first compile this process does and, with
+    ``start_helper``, starts the helper process then (a warm cache never compiles, so a
+    restart starts no process), and waits for it."""
 
-    def __init__(self, hand: HandModel) -> None:
+    def __init__(self, hand: HandModel, *, start_helper: bool) -> None:
         self.hand = hand
+        self.start_helper = start_helper
         self.process: subprocess.Popen[bytes] | None = None
         self.stderr: IO[bytes] | None = None  # a file: a full pipe would stall the helper
         event.register("numba:compile", self)
 
     def on_start(self, ev: event.Event) -> None:
         _progress.compiling = True
-        if self.process is not None:
+        if self.process is not None or not self.start_helper:
             return
         self.stderr = tempfile.TemporaryFile()  # noqa: SIM115 (closed by wait())
         self.process = subprocess.Popen(

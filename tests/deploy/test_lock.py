@@ -34,9 +34,9 @@ sys.modules[_spec.name] = lock_digest
 _spec.loader.exec_module(lock_digest)
 
 
-def pins(name: str) -> dict[str, tuple[Version, tuple[str, ...]]]:
+def pins(name: str, lock_dir: Path = LOCK_DIR) -> dict[str, tuple[Version, tuple[str, ...]]]:
     """A lock's pins that apply here (markers evaluated): name -> (version, sha256 hashes)."""
-    text = (LOCK_DIR / name).read_text()
+    text = (lock_dir / name).read_text()
     out = {}
     for entry in re.split(r"\n(?=\S)", text):
         line = entry.split("\\\n")[0].strip()
@@ -111,6 +111,15 @@ def test_the_build_lock_pins_pip_uv_and_the_build_backend() -> None:
         req = Requirement(text)
         name = canonicalize_name(req.name)
         assert name in pinned and req.specifier.contains(pinned[name][0]), (req, pinned)
+
+
+def test_the_uv_entry_ensure_venv_bootstraps_is_builds_pin_with_every_hash(
+    tmp_path: Path,
+) -> None:
+    lock = tmp_path / "uv.txt"
+    lock.write_text(lock_digest.entry("uv", LOCK_DIR / "build.txt"))
+    assert pins("uv.txt", tmp_path) == {"uv": pins("build.txt")["uv"]}
+    assert lock_digest.entry("no-such-package", LOCK_DIR / "build.txt") == ""
 
 
 def test_runtime_and_dev_locks_pin_the_same_files_and_come_from_uv_lock() -> None:
