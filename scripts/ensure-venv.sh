@@ -61,7 +61,7 @@ bootstrap() {
 # would compile every imported module again. Compiled here for everything but the packages the
 # service never imports (PyOpenGL, a MuJoCo dependency for rendering, is a third of the files)
 # and test folders: seconds faster than every file (uv's --compile-bytecode).
-no_bytecode='/(OpenGL|pip|setuptools|_distutils_hack|uv)/|/tests?/'
+no_bytecode='/(OpenGL|pip|setuptools|uv)/|/tests?/'
 install() {
   bootstrap || return 1
   if .venv/bin/uv pip install --python .venv/bin/python --require-hashes -r "$lock" \
