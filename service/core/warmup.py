@@ -29,7 +29,11 @@ from service.core.box.grasps import Box, Support, box_grasps
 from service.core.grasp import Deferred, finish_search, optimal_grasp, table_grasp, table_grasps
 from service.core.hand.canonical import arrays_for_model
 from service.core.hand.model import HandModel, load_hand
+from service.core.kinematics.tree import kinematics_for
+from service.core.postures.compute import grasp_postures
 from service.core.search.optimal import initial_references, optimal_configurations
+from service.core.solve import layout
+from service.core.solve.ik import OK, thumb_ik
 from service.core.solve.quality import QualityParams
 from service.core.table.grasp_table import (
     GraspTable,
@@ -89,7 +93,8 @@ _warm_lock = threading.Lock()
 # box search, the largest. It also calls the look-up's and the postures' kernels, which the
 # helper then compiles for itself; of the splits measured (docs/performance.md,
 # bench_first_run), this one finishes first.
-HELPER_STEPS = ("a box's grasps",)
+THUMB_STEP = "the thumb's inverse kinematics"
+HELPER_STEPS = (THUMB_STEP, "a box's grasps")
 SETUP_STEP = "the hand's constants and a probe table"  # every process runs it first
 
 
@@ -166,6 +171,22 @@ def _steps(hand: HandModel) -> list[tuple[str, Callable[[], object]]]:
         arrays_for_model(hand)  # the hand's constants come from the forward-kinematics kernel
         state["table"] = probe_table(hand)
 
+    def postures() -> None:
+        # Of an unsolved-looking row made solved by hand (the rest angles, the wrist at the
+        # origin): it compiles the postures' kernels without the look-up's, so that a helper's
+        # box search, which reaches them after the look-up, finds them in the cache.
+        n = len(kinematics_for(hand).joints)
+        row = np.zeros(layout.Q0 + n)
+        row[layout.STATUS] = OK
+        row[layout.WROT : layout.WROT + 9] = np.eye(3).ravel()
+        grasp_postures(hand, row, h, w, hand.execution)
+
+    def thumb() -> None:
+        # The look-up's largest kernel on its own, so that the look-up here loads it from the
+        # cache while a helper compiles it (any target: an unreachable one compiles the same)
+        arrays = arrays_for_model(hand)
+        thumb_ik(arrays, np.zeros(3), 0.0, arrays.rest.copy())
+
     def look_up() -> None:
         table().locate(h, w)
         table().solve_one(h, w)
@@ -190,11 +211,13 @@ def _steps(hand: HandModel) -> list[tuple[str, Callable[[], object]]]:
     # HELPER_STEPS last: a helper compiles them meanwhile, and here they load from the cache
     return [
         (SETUP_STEP, setup),
+        ("the postures of a row", postures),
         ("the table look-up", look_up),
         ("a batch", lambda: list(table_grasps(table(), [h, h], [w, w]))),
         ("the table configurations", configurations),
         ("the searches", searches),
         ("a grasp with its postures", lambda: table_grasp(table(), h, w)),
+        (THUMB_STEP, thumb),
         ("a box's grasps", box),
     ]
 

@@ -57,7 +57,7 @@ def fake_popen(monkeypatch: pytest.MonkeyPatch) -> type[_FakePopen]:
 
 def test_the_first_compile_starts_one_helper_with_the_hand(fake_popen: type[_FakePopen]) -> None:
     hand = load_hand("allegro_right")
-    spawn = warmup._HelperSpawn(hand)
+    spawn = warmup._HelperSpawn(hand, start_helper=True)
     try:
 
         @njit(cache=False)
@@ -71,6 +71,40 @@ def test_the_first_compile_starts_one_helper_with_the_hand(fake_popen: type[_Fak
     assert len(fake_popen.started) == 1
     assert fake_popen.started[0][-3:] == ["-m", "service.core.warmup", "--helper"]
     assert _Sink.data.decode() == hand.to_json()
+
+
+def test_without_a_helper_a_compile_is_reported_as_compiling(
+    fake_popen: type[_FakePopen],
+) -> None:
+    warmup._progress.compiling = False
+    spawn = warmup._HelperSpawn(load_hand("allegro_right"), start_helper=False)
+    try:
+
+        @njit(cache=False)
+        def thrice(x: float) -> float:
+            return 3 * x
+
+        thrice(1.0)
+    finally:
+        spawn.stop()
+    assert fake_popen.started == []
+    assert warmup.progress().compiling
+
+
+def test_the_steps_that_call_kernels_directly_give_the_request_paths_signatures() -> None:
+    # The postures' and the thumb's steps exist so that the other process finds those kernels
+    # in the cache; a signature of their own would be compiled for nothing.
+    code = (
+        "from service.core import warmup\n"
+        "from service.core.postures.compute import postures_one\n"
+        "from service.core.solve.ik import thumb_ik\n"
+        "warmup.warm_kernels('allegro_right', helper=False)\n"
+        "print(len(postures_one.signatures), len(thumb_ik.signatures))\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=600, check=True
+    )
+    assert proc.stdout.split() == ["1", "1"], proc.stderr
 
 
 def test_a_warm_cache_starts_no_helper_and_reports_every_step(
@@ -91,7 +125,7 @@ def test_a_failed_helper_is_logged_and_its_steps_compile_here(
 ) -> None:
     fake_popen.returncode = 3
     caplog.set_level(logging.WARNING, logger="service")
-    spawn = warmup._HelperSpawn(load_hand("allegro_right"))
+    spawn = warmup._HelperSpawn(load_hand("allegro_right"), start_helper=True)
     try:
 
         @njit(cache=False)
