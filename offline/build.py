@@ -26,7 +26,9 @@ from offline.physics_build import check_table_physics
 from offline.progress import ProgressLog
 from offline.sweep import SweepResult, sweep
 from offline.validate import grid_stats, off_grid_stats
+from service.core.hand.canonical import arrays_for_model
 from service.core.hand.model import HandModel
+from service.core.hand.roles import DEFAULT_GRASP_TYPE
 from service.core.search.optimal import SearchParams
 from service.core.solve import layout
 from service.core.solve.quality import QualityParams
@@ -78,6 +80,7 @@ def check_publishable(stats: dict[str, Any], threshold: float) -> None:
 @dataclass(frozen=True)
 class BuildParams:
     hand: str = "allegro_right"
+    grasp_type: str = DEFAULT_GRASP_TYPE  # service.core.hand.roles.GRASP_TYPES
     grid: GridSpec = field(default_factory=GridSpec)
     quality: QualityParams = field(default_factory=QualityParams)
     search: SearchParams = field(default_factory=SearchParams)
@@ -94,6 +97,7 @@ class BuildParams:
     def as_dict(self) -> dict[str, Any]:
         return {
             "hand": self.hand,
+            "grasp_type": self.grasp_type,
             "grid": self.grid.as_dict(),
             "grid_spec": self.grid.to_params(),
             "quality": self.quality.as_dict(),
@@ -283,11 +287,13 @@ def _build_and_publish(
         ),
         height_margin=params.height_margin,
         limit_margin=params.limit_margin,
+        kind=params.grasp_type,
     )
     timings["sweep_s"] = time.perf_counter() - t0 - timings["kernels_s"]
     t1 = time.perf_counter()
     beat(SWEEP_SHARE, "partitioning and fitting")
-    part = partition(sw, model, params.quality, params.threshold, params.max_regions)
+    arrays = arrays_for_model(model, params.grasp_type)
+    part = partition(sw, arrays, params.quality, params.threshold, params.max_regions)
     timings["partition_s"] = time.perf_counter() - t1
     t2 = time.perf_counter()
     regions = region_rows(params.grid, part)
@@ -303,6 +309,7 @@ def _build_and_publish(
         regions=[region_fit(r) for r in regions],
         domain=domain,
         quality=params.quality.as_dict(),
+        grasp_type=params.grasp_type,
     )
     beat(0.85, "validating off the grid")
     stats["q_ratio_off_grid"] = off_grid_stats(table, params.quality, params.off_grid_samples)

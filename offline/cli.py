@@ -17,6 +17,7 @@ from offline.extras import MissingExtra, require_figures
 from service.api.wire import to_wire
 from service.core.answer import grasp_answers
 from service.core.hand.model import HandModel, available_hands, load_hand
+from service.core.hand.roles import DEFAULT_GRASP_TYPE, GRASP_TYPES
 from service.core.search.optimal import optimal_configurations
 from service.core.solve.quality import QualityParams
 from service.store import db
@@ -44,9 +45,10 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     except StoreError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    result = optimal_configurations(model, [args.height], [args.width], QualityParams())
+    kind = args.grasp_type
+    result = optimal_configurations(model, [args.height], [args.width], QualityParams(), kind=kind)
     # A plain dict: the CLI adds "search", which the /grasp answer's schema does not have.
-    found = grasp_answers(model, result.configurations, method="optimal")[0]
+    found = grasp_answers(model, result.configurations, method="optimal", kind=kind)[0]
     answer: dict[str, Any] = dict(to_wire(found))
     answer["search"] = {
         "evaluations": int(result.evaluations[0]),
@@ -66,7 +68,7 @@ def _cmd_solve(args: argparse.Namespace) -> int:
     else:
         q = answer["quality"]
         print(
-            f"{args.hand} height={args.height} m width={args.width} m: Q={q['q']:.4g} "
+            f"{args.hand} {kind} height={args.height} m width={args.width} m: Q={q['q']:.4g} "
             f"(hand {q['hand']:.3g}, fingertips {q['fingertips']:.3g}, height {q['height']:.3g}),"
             f" allowed height {answer['allowed_height']:.4f} m, valid={answer['valid']}"
         )
@@ -93,6 +95,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=default_hand(),
         help="a shipped or imported hand (python -m offline hand list; default: "
         "GRASP_DEFAULT_HAND)",
+    )
+    solve.add_argument(
+        "--grasp-type",
+        choices=list(GRASP_TYPES),
+        default=DEFAULT_GRASP_TYPE,
+        help=f"pinch, tripod or planar (default: {DEFAULT_GRASP_TYPE}, the paper's)",
     )
     solve.add_argument("--database-url", help="where imported hands are (GRASP_DATABASE_URL)")
     solve.add_argument("--json", action="store_true", help="print the /grasp-shaped answer")

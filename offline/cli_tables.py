@@ -8,10 +8,12 @@ import logging
 import math
 import sys
 from collections.abc import Callable
+from typing import Any
 
 from offline.cli_defaults import default_hand
 from offline.extras import MissingExtra, require_figures
 from offline.grid import GridSpec
+from service.core.hand.roles import DEFAULT_GRASP_TYPE, DEFAULT_ORDER, GRASP_TYPES
 from service.core.solve.quality import QualityParams
 from service.logs import configure_logging
 from service.store import db, repository
@@ -42,7 +44,7 @@ def _build(args: argparse.Namespace) -> int:
         except (StoreError, ValueError) as exc:
             log.error("build refused", extra={"reason": str(exc), "hand": args.hand})
             return 2
-    from offline.build import BuildCancelled, BuildParams, BuildRejected, run_build
+    from offline.build import BuildParams
     from offline.physics import PhysicsParams
 
     grid = GridSpec(
@@ -54,19 +56,35 @@ def _build(args: argparse.Namespace) -> int:
         args.resolution,
     )
     quality = QualityParams(args.joint_decay, args.tip_decay, args.height_decay)
-    params = BuildParams(
-        hand=args.hand,
-        grid=grid,
-        quality=quality,
-        threshold=args.threshold,
-        height_margin=args.height_margin,
-        limit_margin=args.limit_margin,
-        workers=args.workers,
-        off_grid_samples=args.off_grid_samples,
-        physics=PhysicsParams(friction=args.friction, mass=args.object_mass),
-        physics_samples=args.physics_samples,
-        min_held_fraction=args.min_held,
-    )
+    # a server's job is one set (it names the type); by hand, every type unless one is named
+    kinds = [args.grasp_type] if args.grasp_type else (
+        [DEFAULT_GRASP_TYPE] if args.job_id else list(DEFAULT_ORDER)
+    )  # fmt: skip
+    code = 0
+    for kind in kinds:
+        params = BuildParams(
+            hand=args.hand,
+            grasp_type=kind,
+            grid=grid,
+            quality=quality,
+            threshold=args.threshold,
+            height_margin=args.height_margin,
+            limit_margin=args.limit_margin,
+            workers=args.workers,
+            off_grid_samples=args.off_grid_samples,
+            physics=PhysicsParams(friction=args.friction, mass=args.object_mass),
+            physics_samples=args.physics_samples,
+            min_held_fraction=args.min_held,
+        )
+        code = code or _build_one(args, params)
+        if code in (2, 4):  # refused or cancelled: the other types would be too
+            break
+    return code
+
+
+def _build_one(args: argparse.Namespace, params: Any) -> int:
+    from offline.build import BuildCancelled, BuildRejected, run_build
+
     try:
         _version, summary = run_build(params, _url(args), args.job_id, activate=args.activate)
     except BuildCancelled as exc:
@@ -96,9 +114,10 @@ def _cmd_tables(args: argparse.Namespace) -> int:
     factory = db.make_session_factory(db.make_engine(url))
     with factory.begin() as session:
         for t in repository.list_table_sets(session, args.hand):
-            active = repository.active_version(session, t.hand) == t.version
+            active = repository.active_version(session, t.hand, t.grasp_type) == t.version
             print(
-                f"{t.version:5d} {t.hand:16s} {t.status:9s} samples={t.n_samples:6d} "
+                f"{t.version:5d} {t.hand:16s} {t.grasp_type:7s} {t.status:9s} "
+                f"samples={t.n_samples:6d} "
                 f"feasible={t.n_feasible:6d} regions={t.n_regions:4d} "
                 f"{t.created_at:%Y-%m-%d %H:%M:%S}{'  ACTIVE' if active else ''}"
             )
@@ -111,7 +130,8 @@ def _cmd_activate(args: argparse.Namespace) -> int:
     factory = db.make_session_factory(db.make_engine(url))
     try:
         with factory.begin() as session:
-            hand = repository.get_table_set(session, args.version).hand
+            table_set = repository.get_table_set(session, args.version)
+            hand, kind = table_set.hand, table_set.grasp_type
             repository.sync_shipped_hands(session)
             # Served only with the stored model: a set built with another one is refused.
             model = repository.get_hand(session, hand).model_json
@@ -119,7 +139,7 @@ def _cmd_activate(args: argparse.Namespace) -> int:
     except StoreError as exc:
         print(f"cannot activate: {exc}", file=sys.stderr)
         return 2
-    print(f"{hand}: active table set {previous} -> {args.version}")
+    print(f"{hand} ({kind}): active table set {previous} -> {args.version}")
     return 0
 
 
@@ -172,6 +192,13 @@ def add_table_commands(sub: argparse._SubParsersAction) -> None:  # type: ignore
         default=default_hand(),
         help="a shipped or imported hand (python -m offline hand list; default: "
         "GRASP_DEFAULT_HAND)",
+    )
+    build.add_argument(
+        "--grasp-type",
+        choices=list(GRASP_TYPES),
+        default=None,
+        help="build only this grasp type's table set (each type has its own active set; "
+        "default: every type, one set after the other; a server's job: planar)",
     )
     build.add_argument("--resolution", type=float, default=0.001, help="grid step, m")
     build.add_argument("--height-min", type=float, default=0.001)

@@ -1,8 +1,8 @@
 """Table-set files of ``python -m offline``: export a set, import one, ship the sets.
 
-``ship`` is how the sets in ``service/tablesets/`` are made: the default build of each hand (the
-full grid with its MuJoCo checks) in a scratch store, exported, with a manifest recording each
-file's SHA-256, size and the build digest of the code that made it
+``ship`` is how the sets in ``service/tablesets/`` are made: the default build of each hand and
+grasp type (the full grid with its MuJoCo checks) in a scratch store, exported, with a manifest
+recording each file's SHA-256, size and the build digest of the code that made it
 (``service.shipped_tables``).
 """
 
@@ -15,6 +15,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from service.core.hand.roles import DEFAULT_GRASP_TYPE, GRASP_TYPES
 from service.shipped_tables import MANIFEST, SHIPPED_DIR, build_digest, file_sha256
 from service.store import db, repository
 from service.store.errors import StoreError
@@ -61,9 +62,16 @@ def _cmd_import(args: argparse.Namespace) -> int:
     return 0
 
 
-def ship(hands: list[str], workers: int | None = None) -> dict[str, Any]:
-    """Build each of ``hands`` as the server's default build does, export it into
-    ``service/tablesets/`` and write the manifest; the manifest."""
+def shipped_file_name(hand: str, kind: str) -> str:
+    return f"{hand}.npz" if kind == DEFAULT_GRASP_TYPE else f"{hand}.{kind}.npz"
+
+
+def ship(
+    hands: list[str], workers: int | None = None, kinds: list[str] | None = None
+) -> dict[str, Any]:
+    """Build each grasp type of ``kinds`` (default: every one) of each of ``hands`` as the
+    server's default build does, export it into ``service/tablesets/`` and write the
+    manifest; the manifest."""
     from offline.build import BuildParams, run_build
 
     entries = []
@@ -71,10 +79,10 @@ def ship(hands: list[str], workers: int | None = None) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as scratch:
         url = f"sqlite:///{scratch}/ship.db"
         factory = _factory(url)
-        for hand in hands:
-            params = BuildParams(hand=hand, workers=workers)
+        for hand, kind in [(h, k) for h in hands for k in kinds or GRASP_TYPES]:
+            params = BuildParams(hand=hand, grasp_type=kind, workers=workers)
             version, summary = run_build(params, url)
-            path = SHIPPED_DIR / f"{hand}.npz"
+            path = SHIPPED_DIR / shipped_file_name(hand, kind)
             with factory() as session:
                 size = export_table_set(session, version, path, {"build_digest": digest})
                 table_set = repository.get_table_set(session, version)
@@ -83,6 +91,7 @@ def ship(hands: list[str], workers: int | None = None) -> dict[str, Any]:
             entries.append(
                 {
                     "hand": hand,
+                    "grasp_type": kind,
                     "file": path.name,
                     "sha256": file_sha256(path),
                     "size": size,
@@ -96,7 +105,7 @@ def ship(hands: list[str], workers: int | None = None) -> dict[str, Any]:
                     },
                 }
             )
-            print(f"{hand}: {path} ({size} bytes)", flush=True)
+            print(f"{hand} {kind}: {path} ({size} bytes)", flush=True)
     document = {"format": "grasp-shipped-table-sets/1", "sets": entries}
     MANIFEST.write_text(json.dumps(document, indent=2, sort_keys=True) + "\n", encoding="utf-8")
     return document
@@ -106,7 +115,7 @@ def _cmd_ship(args: argparse.Namespace) -> int:
     from service.core.hand.model import available_hands
 
     hands = args.hand or available_hands()
-    ship(hands, args.workers)
+    ship(hands, args.workers, args.grasp_type)
     return 0
 
 
@@ -127,5 +136,11 @@ def add_transfer_commands(sub: argparse._SubParsersAction) -> None:  # type: ign
         "ship", help="build every shipped hand and write service/tablesets/ (the shipped sets)"
     )
     ship_cmd.add_argument("--hand", action="append", help="only this hand (repeatable)")
+    ship_cmd.add_argument(
+        "--grasp-type",
+        action="append",
+        choices=list(GRASP_TYPES),
+        help="only this grasp type (repeatable; default: every one)",
+    )
     ship_cmd.add_argument("--workers", type=int, default=None)
     ship_cmd.set_defaults(func=_cmd_ship)

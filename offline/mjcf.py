@@ -32,8 +32,11 @@ Choices and why:
   collisions (docs/geometry.md) and the coarse boxes overlap structurally at knuckles and
   between neighbouring links; letting MuJoCo resolve those would push fingers apart where
   the real links do not touch. :mod:`offline.physics` checks interpenetration statically
-  instead. Point contacts with Coulomb friction (``condim = 3``): no torsional or rolling
-  friction, the conservative model of a fingertip.
+  instead. Coulomb friction at every contact; a fingertip's is a soft finger's (``condim =
+  4``, torsional friction ``TIP_TORSION``): a fingertip pad presses on a patch, not a point,
+  and resists a turn about its normal. Point contacts (``condim = 3``) leave an object held
+  by two fingertips (a pinch) free to turn about the line through them, which no real pair
+  of fingertips does; every other hand geom keeps point contacts, no rolling friction.
 - **The box** spans x ∈ [−w/2, w/2] (the queried width), z ∈ [−below, h] (it continues below
   the grasp plane: a box ending at z = 0 would put the contacts on its bottom edges) and in y
   the contacts' y range plus ``y_margin`` each side; its mass is uniform.
@@ -51,6 +54,7 @@ from scipy.spatial.transform import Rotation
 from service.core.hand.model import HandModel, JointSpec, joint_order
 
 LINK_DENSITY = 1500.0  # kg/m³ over the collision boxes and fingertip spheres (~1.2 kg a hand)
+TIP_TORSION = 0.005  # m: a fingertip's torsional friction coefficient, MuJoCo's default
 JOINT_ARMATURE = 0.002  # kg·m²: reflected rotor inertia of a small geared servo
 JOINT_DAMPING = 0.1  # N·m·s/rad: damping ratio ~0.8 at kp 2 N·m/rad and the armature above
 OBJECT_BODY = "object"  # the free box's body, joint and geom name
@@ -133,8 +137,8 @@ def _add_hand_geoms(body: mujoco.MjsBody, model: HandModel, link: str, friction:
                 density=LINK_DENSITY,
                 contype=1,
                 conaffinity=0,
-                condim=3,
-                friction=[friction, 0.0, 0.0],
+                condim=4,
+                friction=[friction, TIP_TORSION, 0.0],
                 rgba=list(TIP_RGBA[finger.role]),
             )
 

@@ -111,9 +111,10 @@ class GraspInputs:
     joint_names: tuple[str, ...]
     grasp: tuple[float, ...]
     squeeze: tuple[float, ...]
-    contacts: tuple[Vec3, ...]  # per finger, FINGER_ROLES order
+    contacts: tuple[Vec3, ...]  # per finger of ``roles``
     stiffness: float
     region: int | None = None
+    roles: tuple[str, ...] = FINGER_ROLES  # the grasp type's fingers (the answer's roles)
 
     @classmethod
     def from_answer(
@@ -135,6 +136,7 @@ class GraspInputs:
         if stiffness is None:
             stiffness = wire["execution"]["stiffness"]
         names = tuple(wire["joints"]["name"])
+        roles = tuple(wire.get("roles", FINGER_ROLES))
         grasp = tuple(float(v) for v in wire["joints"]["position"])
         if len(squeeze) != len(names):
             raise ValueError(f"squeeze has {len(squeeze)} joints, the answer {len(names)}")
@@ -146,9 +148,10 @@ class GraspInputs:
             joint_names=names,
             grasp=grasp,
             squeeze=tuple(float(v) for v in squeeze),
-            contacts=tuple(_vec3(wire["contacts"][r]["point"]) for r in FINGER_ROLES),
+            contacts=tuple(_vec3(wire["contacts"][r]["point"]) for r in roles),
             stiffness=float(stiffness),
             region=wire.get("region") if region is None else int(region),
+            roles=roles,
         )
 
     def scene(self, params: PhysicsParams) -> SceneSpec:
@@ -428,6 +431,7 @@ def _reason(
     directions: Mapping[str, DirectionResult],
     tips: Sequence[str],
     p: PhysicsParams,
+    roles: Sequence[str] = FINGER_ROLES,
 ) -> str | None:
     parts = []
     if penetrations:
@@ -438,7 +442,7 @@ def _reason(
         )
     failed = [k for k, r in directions.items() if not r.held]
     if failed:
-        missing = [r for r in FINGER_ROLES if r not in tips]
+        missing = [r for r in roles if r not in tips]
         if missing:
             parts.append(f"{', '.join(missing)} not touching after the squeeze")
         parts.extend(_direction_reason(k, directions[k], p) for k in failed)
@@ -481,7 +485,8 @@ def check_grasp(
         static_ok=not penetrations, directions=directions, penetration=deepest,
         penetrations=tuple(penetrations), squeeze_shift=shift, squeeze_turn_deg=turn,
         tips_in_contact=tips, tip_gap=gap, squeezed_penetration=squeezed,
-        reason=_reason(penetrations, directions, tips, p), seconds=time.perf_counter() - start,
+        reason=_reason(penetrations, directions, tips, p, inputs.roles),
+        seconds=time.perf_counter() - start,
     )  # fmt: skip
 
 

@@ -28,6 +28,7 @@ from offline.grid import GridSpec
 from offline.workers import build_pool, stop
 from service.core.hand.canonical import arrays_for_model, with_limit_margin
 from service.core.hand.model import HandModel
+from service.core.hand.roles import DEFAULT_GRASP_TYPE
 from service.core.search.optimal import SearchParams, optimal_configurations
 from service.core.solve import ik, layout
 from service.core.solve.configurations import solve_configurations
@@ -52,9 +53,11 @@ def bottom_row_starts(
     quality: QualityParams,
     search: SearchParams,
     limit_margin: float = 0.0,
+    kind: str = DEFAULT_GRASP_TYPE,
 ) -> np.ndarray:
-    """Optimal P_T-C (n_w, 3) along the lowest height, each width warm-started from the last
-    and also searched afresh from step (i); the better valid one is kept.
+    """Optimal P_T-C (n_w, 3) of grasp type ``kind`` along the lowest height, each width
+    warm-started from the last and also searched afresh from step (i); the better valid one
+    is kept.
 
     Chaining the columns' starting points keeps neighbouring columns on one branch of optima,
     so the surfaces do not have to follow jumps between local maxima; the fresh search lets
@@ -62,7 +65,7 @@ def bottom_row_starts(
     narrowest widths otherwise holds half the reachable Q over a band of widths). NaN where
     infeasible.
     """
-    arrays = with_limit_margin(arrays_for_model(hand), limit_margin)
+    arrays = with_limit_margin(arrays_for_model(hand, kind), limit_margin)
     warm = replace(search, first_step=min(WARM_FIRST_STEP, search.first_step))
     out = np.full((widths.size, 3), np.nan)
     start: np.ndarray | None = None
@@ -91,8 +94,9 @@ def sweep_column(
     stop_after: int,
     first_start: np.ndarray | None = None,
     limit_margin: float = 0.0,
+    kind: str = DEFAULT_GRASP_TYPE,
 ) -> ColumnResult:
-    true_arrays = arrays_for_model(hand)
+    true_arrays = arrays_for_model(hand, kind)
     arrays = with_limit_margin(true_arrays, limit_margin)
     rows = np.full((heights.size, layout.row_size(len(hand.actuated_joint_names))), np.nan)
     rows[:, layout.STATUS] = ik.PRUNED
@@ -158,9 +162,11 @@ def sweep(
     stop_after: int = 3,
     height_margin: float = 0.0,
     limit_margin: float = 0.0,
+    kind: str = DEFAULT_GRASP_TYPE,
 ) -> SweepResult:
-    """Solve every grid sample; ``progress(fraction, phase)`` is called per finished column
-    and before gap filling. On an exception (a cancel) columns not started are dropped."""
+    """Solve every grid sample for grasp type ``kind``; ``progress(fraction, phase)`` is
+    called per finished column and before gap filling. On an exception (a cancel) columns
+    not started are dropped."""
     quality = quality or QualityParams()
     search = search or SearchParams()
     heights = grid.heights + height_margin
@@ -176,7 +182,9 @@ def sweep(
         pool = executor
     report = progress or (lambda fraction, phase: None)
     try:
-        starts = bottom_row_starts(hand, widths, float(heights[0]), quality, search, limit_margin)
+        starts = bottom_row_starts(
+            hand, widths, float(heights[0]), quality, search, limit_margin, kind
+        )
         futures = [
             pool.submit(
                 sweep_column,
@@ -189,6 +197,7 @@ def sweep(
                 stop_after,
                 starts[j : j + 1],
                 limit_margin,
+                kind,
             )
             for j, w in enumerate(widths)
         ]
@@ -199,7 +208,7 @@ def sweep(
             valid[:, col.j] = col.valid
             report(GAP_FILL_AT * done / len(futures), f"swept {done}/{len(futures)} widths")
         report(GAP_FILL_AT, "filling gaps in the feasible domain")
-        fill_gaps(hand, heights, widths, rows, evals, valid, quality, search, limit_margin)
+        fill_gaps(hand, heights, widths, rows, evals, valid, quality, search, limit_margin, kind)
     except BaseException:
         if own is not None:
             stop(own)
@@ -222,6 +231,7 @@ def fill_gaps(
     quality: QualityParams,
     search: SearchParams,
     limit_margin: float = 0.0,
+    kind: str = DEFAULT_GRASP_TYPE,
 ) -> int:
     """Search every infeasible sample next to a feasible one again, from each such
     neighbour's optimum, until no sample changes; returns how many became feasible.
@@ -230,7 +240,7 @@ def fill_gaps(
     leaves gaps (single samples, or the top of a column) where a configuration exists: this
     pass closes them. Updates ``rows``, ``evals`` and ``valid`` (n_h, n_w) in place.
     """
-    true_arrays = arrays_for_model(hand)
+    true_arrays = arrays_for_model(hand, kind)
     arrays = with_limit_margin(true_arrays, limit_margin)
     warm = replace(search, first_step=min(WARM_FIRST_STEP, search.first_step))
     tried: set[tuple[int, int, int, int]] = set()

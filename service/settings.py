@@ -10,14 +10,20 @@ from __future__ import annotations
 import json
 import sys
 from functools import lru_cache
-from typing import Annotated, Literal
+from typing import Annotated, Literal, get_args
 
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
+from service.core.hand.roles import DEFAULT_GRASP_TYPE, DEFAULT_ORDER, GraspTypeName
+
 
 def _default_build_command() -> list[str]:
     return [sys.executable, "-m", "offline", "build"]
+
+
+def _every_type() -> list[GraspTypeName]:
+    return list(get_args(GraspTypeName))
 
 
 class Settings(BaseSettings):
@@ -56,6 +62,9 @@ class Settings(BaseSettings):
     # With build_on_start, after the default hand: build each of these hands that has no active
     # table set, one build at a time, once per server start (e.g. "allegro_left,leap_right").
     build_hands: Annotated[list[str], NoDecode] = Field(default_factory=list)
+    # The grasp types each of those builds (and the default hand's after its planar set, the
+    # one readiness needs), e.g. "planar,pinch"; default: every type.
+    build_types: Annotated[list[GraspTypeName], NoDecode] = Field(default_factory=_every_type)
     build_resolution: float = Field(default=0.001, gt=0)  # m, grid step of the default build
     build_workers: int | None = Field(default=None, ge=1)  # None: the builder uses every CPU
     # The builder's command line before its arguments (--hand, --job-id, ...).
@@ -92,7 +101,7 @@ class Settings(BaseSettings):
     # How often the server checks the store for a newly activated table set.
     table_poll_seconds: float = Field(default=1.0, gt=0)
 
-    @field_validator("build_hands", mode="before")
+    @field_validator("build_hands", "build_types", mode="before")
     @classmethod
     def _comma_separated(cls, value: object) -> object:
         if isinstance(value, str):
@@ -102,7 +111,7 @@ class Settings(BaseSettings):
             return [name.strip() for name in text.split(",") if name.strip()]
         return value
 
-    @field_validator("build_hands")
+    @field_validator("build_hands", "build_types")
     @classmethod
     def _no_repeats(cls, value: list[str]) -> list[str]:
         return list(dict.fromkeys(value))
@@ -111,6 +120,14 @@ class Settings(BaseSettings):
         """The hands a first start builds when they have no active table set, in order: the
         default hand, then ``build_hands``."""
         return list(dict.fromkeys([self.default_hand, *self.build_hands]))
+
+    def build_plan(self) -> list[tuple[str, str]]:
+        """The (hand, grasp type) sets a first start builds after the default hand's planar
+        set when they have no active one, in order: each hand of :meth:`build_order` with each
+        of ``build_types`` (in :data:`DEFAULT_ORDER`)."""
+        kinds = [k for k in DEFAULT_ORDER if k in self.build_types]
+        plan = [(hand, kind) for hand in self.build_order() for kind in kinds]
+        return [p for p in plan if p != (self.default_hand, DEFAULT_GRASP_TYPE)]
 
     @field_validator("admin_token", mode="before")
     @classmethod

@@ -25,6 +25,7 @@ from typing import Any
 
 from sqlalchemy.orm import Session, sessionmaker
 
+from service.core.hand.roles import DEFAULT_GRASP_TYPE
 from service.store import repository
 from service.store.jobs import lock_job_creation
 from service.store.transfer import TableSetFile, import_table_set, read_table_set_file
@@ -83,9 +84,11 @@ def build_digest() -> str:
 
 @dataclass(frozen=True)
 class ShippedSet:
-    """One manifest entry: the file of a hand's shipped set and what it was built from."""
+    """One manifest entry: the file of a hand's shipped set of one grasp type and what it was
+    built from."""
 
     hand: str
+    grasp_type: str
     path: Path
     sha256: str
     size: int
@@ -94,14 +97,15 @@ class ShippedSet:
     summary: dict[str, Any]
 
 
-def manifest() -> dict[str, ShippedSet]:
-    """The shipped sets by hand (none when the package ships no manifest)."""
+def manifest() -> dict[tuple[str, str], ShippedSet]:
+    """The shipped sets by (hand, grasp type) (none when the package ships no manifest)."""
     if not MANIFEST.is_file():
         return {}
     entries = json.loads(MANIFEST.read_text(encoding="utf-8"))["sets"]
     sets = [
         ShippedSet(
             e["hand"],
+            e.get("grasp_type", DEFAULT_GRASP_TYPE),
             SHIPPED_DIR / e["file"],
             e["sha256"],
             e["size"],
@@ -111,7 +115,7 @@ def manifest() -> dict[str, ShippedSet]:
         )
         for e in entries
     ]
-    return {s.hand: s for s in sets}
+    return {(s.hand, s.grasp_type): s for s in sets}
 
 
 def file_sha256(path: Path) -> str:
@@ -130,28 +134,38 @@ def why_not_usable(entry: ShippedSet, hand_model_json: str) -> str | None:
     return None
 
 
-def import_shipped_sets(factory: sessionmaker[Session], hands: list[str]) -> dict[str, int]:
-    """Import and activate the shipped set of each of ``hands`` that the store serves no set
-    for and that this code would build as shipped; {hand: version imported}."""
+def import_shipped_sets(
+    factory: sessionmaker[Session], hands: list[str]
+) -> dict[tuple[str, str], int]:
+    """Import and activate each shipped set of ``hands`` whose grasp type the store serves no
+    set of and that this code would build as shipped; {(hand, grasp type): version}."""
     shipped = manifest()
-    imported: dict[str, int] = {}
+    imported: dict[tuple[str, str], int] = {}
     for hand in hands:
-        entry = shipped.get(hand)
-        if entry is None:
-            continue
-        with factory() as session:  # a restart: served already, no lock taken
-            if repository.active_version(session, hand) is not None:
-                continue
-            why = why_not_usable(entry, repository.get_hand(session, hand).model_json)
-        if why is not None:
-            log.warning("shipped table set not imported", extra={"hand": hand, "reason": why})
-            continue
-        data: TableSetFile = read_table_set_file(entry.path)
-        with factory.begin() as session:
-            # Replicas or workers starting together: one imports, the others then see it.
-            lock_job_creation(session)
-            if repository.active_version(session, hand) is not None:
-                continue
-            imported[hand] = import_table_set(session, data)
-        log.info("imported the shipped table set", extra={"hand": hand, "version": imported[hand]})
+        for (name, kind), entry in sorted(shipped.items()):
+            version = _import_one(factory, entry) if name == hand else None
+            if version is not None:
+                imported[(hand, kind)] = version
     return imported
+
+
+def _import_one(factory: sessionmaker[Session], entry: ShippedSet) -> int | None:
+    """The version ``entry`` was imported as; None where it is not imported."""
+    hand, kind = entry.hand, entry.grasp_type
+    where = {"hand": hand, "grasp_type": kind}
+    with factory() as session:  # a restart: served already, no lock taken
+        if repository.active_version(session, hand, kind) is not None:
+            return None
+        why = why_not_usable(entry, repository.get_hand(session, hand).model_json)
+    if why is not None:
+        log.warning("shipped table set not imported", extra={**where, "reason": why})
+        return None
+    data: TableSetFile = read_table_set_file(entry.path)
+    with factory.begin() as session:
+        # Replicas or workers starting together: one imports, the others then see it.
+        lock_job_creation(session)
+        if repository.active_version(session, hand, kind) is not None:
+            return None
+        version = import_table_set(session, data)
+    log.info("imported the shipped table set", extra={**where, "version": version})
+    return version

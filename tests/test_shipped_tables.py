@@ -15,6 +15,7 @@ import pytest
 from offline.build import BuildParams
 from service import shipped_tables
 from service.core.hand.model import available_hands, shipped_file
+from service.core.hand.roles import DEFAULT_GRASP_TYPE, GRASP_TYPES
 from service.shipped_tables import build_digest, file_sha256, manifest
 from service.store import db, repository
 from service.store.transfer import (
@@ -35,8 +36,8 @@ def _factory(url: str):  # type: ignore[no-untyped-def]
 
 def test_every_shipped_hand_has_a_set_built_by_this_code_with_the_default_build() -> None:
     sets = manifest()
-    assert sorted(sets) == sorted(available_hands())
-    for hand, entry in sets.items():
+    assert sorted(sets) == sorted((h, k) for h in available_hands() for k in GRASP_TYPES)
+    for (hand, kind), entry in sets.items():
         assert entry.build_digest == build_digest(), f"{hand}: made by other code; {REFRESH}"
         assert file_sha256(entry.path) == entry.sha256, f"{hand}: file edited; {REFRESH}"
         assert entry.path.stat().st_size == entry.size
@@ -44,10 +45,11 @@ def test_every_shipped_hand_has_a_set_built_by_this_code_with_the_default_build(
         assert entry.hand_sha256 == repository.model_sha256(model), f"{hand}: {REFRESH}"
         data = read_table_set_file(entry.path)
         assert data.hand == hand and data.hand_sha256 == entry.hand_sha256
+        assert data.meta["set"]["params"]["grasp_type"] == kind
         assert data.provenance["build_digest"] == entry.build_digest
         # the recorded build parameters are the default build's (workers do not change it)
         recorded = {k: v for k, v in data.meta["set"]["params"].items() if k != "workers"}
-        default = json.loads(json.dumps(BuildParams(hand=hand).as_dict()))
+        default = json.loads(json.dumps(BuildParams(hand=hand, grasp_type=kind).as_dict()))
         assert recorded == {k: v for k, v in default.items() if k != "workers"}
         # published through the build's gates: a MuJoCo check of every region, ≥ the bar held
         physics = data.meta["set"]["physics"]
@@ -65,7 +67,7 @@ def test_a_build_digest_ignores_comments_and_docstrings_but_not_code(tmp_path: P
 
 
 def test_import_then_export_gives_the_shipped_data_back(tmp_path: Path) -> None:
-    entry = manifest()["allegro_right"]
+    entry = manifest()[("allegro_right", DEFAULT_GRASP_TYPE)]
     shipped = read_table_set_file(entry.path)
     factory = _factory(f"sqlite:///{tmp_path / 'a.db'}")
     with factory.begin() as session:
@@ -109,7 +111,7 @@ def test_a_fresh_server_imports_the_shipped_set_and_serves_the_answers_it_was_bu
     tmp_path: Path,
 ) -> None:
     empty_url = f"sqlite:///{tmp_path / 'grasp.db'}"  # not even migrated
-    data = read_table_set_file(manifest()["allegro_right"].path)
+    data = read_table_set_file(manifest()[("allegro_right", DEFAULT_GRASP_TYPE)].path)
     cols = data.columns
     ok = np.flatnonzero(cols["feasible"] & np.isfinite(cols["q_table"]))
     picks = ok[np.linspace(0, ok.size - 1, 12).astype(int)]
@@ -117,7 +119,10 @@ def test_a_fresh_server_imports_the_shipped_set_and_serves_the_answers_it_was_bu
     with serve(settings) as client:
         assert client.get("/readyz").status_code == 200  # no build: the import made it ready
         tables = client.get("/tables").json()
-        assert len(tables) == 1 and tables[0]["active"], tables
+        # the default hand's set of every grasp type, each active
+        assert sorted(t["grasp_type"] for t in tables) == sorted(GRASP_TYPES), tables
+        assert all(t["active"] and t["hand"] == "allegro_right" for t in tables), tables
+        planar = next(t for t in tables if t["grasp_type"] == DEFAULT_GRASP_TYPE)
         state = client.app.state.grasp  # type: ignore[attr-defined]
         with state.factory() as session:
             assert repository.recent_jobs(session, "allegro_right", 5) == []  # nothing built
@@ -127,7 +132,8 @@ def test_a_fresh_server_imports_the_shipped_set_and_serves_the_answers_it_was_bu
             r = client.post("/grasp", json={"height": h, "width": w})
             assert r.status_code == 200, r.text
             answer = r.json()
-            assert answer["table_version"] == tables[0]["version"]
+            assert answer["table_version"] == planar["version"]  # the default type takes it
+            assert answer["grasp_type"] == DEFAULT_GRASP_TYPE
             if answer["method"] == "table":  # Q from the surfaces, as the build validated it
                 assert answer["quality"]["q"] == pytest.approx(cols["q_table"][k], abs=1e-9)
                 compared += 1

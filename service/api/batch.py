@@ -20,6 +20,7 @@ from service.api.schemas import BATCH_RESULTS, BatchResult, GraspBatchRequest, G
 from service.api.served import ServedTable
 from service.api.wire import answer_json
 from service.core.grasp import Refusal, table_grasps
+from service.core.hand.roles import DEFAULT_GRASP_TYPE, DEFAULT_ORDER
 
 # A result as (item index, status, its JSON in the BatchResult schema's layout). Each answer is
 # serialised as soon as it is built (service.core.grasp.table_grasps): 10,000 answers kept,
@@ -69,18 +70,23 @@ def _item(raw: Any) -> GraspRequest:
         raise item_error(exc.errors()) from None
 
 
+ServedFor = Callable[[str, str], ServedTable | None]  # (hand, grasp type) → its served set
+NoTable = Callable[[str, str], ApiError]
+
+
 def grasp_batch(
     items: Sequence[Any],
     *,
     default_hand: str,
-    served_for: Callable[[str], ServedTable | None],
-    no_table: Callable[[str], ApiError],
+    served_for: ServedFor,
+    no_table: NoTable,
     threads: int = 1,
 ) -> list[Serialised]:
-    """Validate every item, group the good ones by hand, answer each group in one solve;
-    the serialised results in item order."""
+    """Validate every item, group the good ones by hand and grasp type, answer each group in
+    one solve; the serialised results in item order. Items without a grasp type take the
+    first of :data:`DEFAULT_ORDER` whose served set answers them, as ``POST /grasp``."""
     results: list[Serialised] = []
-    groups: dict[str, tuple[list[int], list[GraspRequest]]] = {}
+    groups: dict[tuple[str, str | None], tuple[list[int], list[GraspRequest]]] = {}
     for index, raw in enumerate(items):
         try:
             request = _item(raw)
@@ -93,18 +99,55 @@ def grasp_batch(
         except ApiError as exc:
             results.append(_fail(index, exc))
             continue
-        ids, reqs = groups.setdefault(hand, ([], []))
+        ids, reqs = groups.setdefault((hand, request.grasp_type), ([], []))
         ids.append(index)
         reqs.append(request)
-    for hand, (ids, reqs) in groups.items():
-        served = served_for(hand)
+    for (hand, kind), (ids, reqs) in groups.items():
+        if kind is None:
+            results.extend(_by_default_order(hand, ids, reqs, served_for, no_table, threads))
+            continue
+        served = served_for(hand, kind)
         if served is None:
-            missing = no_table(hand)
+            missing = no_table(hand, kind)
             results.extend(_fail(i, missing) for i in ids)
         else:
             results.extend(grasp_table_batch(served, ids, reqs, threads))
     results.sort(key=lambda item: item[0])
     return results
+
+
+def _by_default_order(
+    hand: str,
+    ids: list[int],
+    reqs: list[GraspRequest],
+    served_for: ServedFor,
+    no_table: NoTable,
+    threads: int,
+) -> list[Serialised]:
+    """Each item by the first grasp type of :data:`DEFAULT_ORDER` whose served set answers
+    it; where none does, the default type's refusal."""
+    pending = dict(zip(ids, reqs, strict=True))
+    refusals: dict[int, Serialised] = {}
+    out: list[Serialised] = []
+    for kind in DEFAULT_ORDER:
+        served = served_for(hand, kind)
+        if served is None:
+            if kind == DEFAULT_GRASP_TYPE:  # the default type's set is required
+                missing = no_table(hand, kind)
+                return [_fail(i, missing) for i in ids]
+            continue
+        answered = grasp_table_batch(served, list(pending), list(pending.values()), threads)
+        for item in answered:
+            index, status, _ = item
+            if status == 422:  # a refusal of the size: the next type may take it
+                refusals.setdefault(index, item)
+            else:
+                out.append(item)
+                del pending[index]
+        if not pending:
+            break
+    out.extend(refusals[i] for i in pending)
+    return out
 
 
 # Answers a batch builds between two offers of the GIL to other threads (each far shorter than
@@ -150,8 +193,8 @@ def answer_batch(
     *,
     limit: int,
     default_hand: str,
-    served_for: Callable[[str], ServedTable | None],
-    no_table: Callable[[str], ApiError],
+    served_for: ServedFor,
+    no_table: NoTable,
     threads: int = 1,
     ready: Callable[[], None] = lambda: None,
 ) -> list[bytes]:

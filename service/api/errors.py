@@ -66,6 +66,7 @@ ErrorCode = Literal[
     "too_many_items",
     "body_too_large",
     "no_table",
+    "grasp_type_not_served",
     "warming_up",
     "internal_error",
     "http_error",

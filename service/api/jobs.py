@@ -30,6 +30,7 @@ from typing import Any
 from sqlalchemy.orm import Session, sessionmaker
 
 from service.api.metrics import Metrics
+from service.core.hand.roles import DEFAULT_GRASP_TYPE
 from service.logs import FORMAT_ENV, LEVEL_ENV
 from service.settings import Settings
 from service.store import repository
@@ -56,6 +57,7 @@ def already_ended(job_id: str, state: str) -> str:
 
 # Rebuild parameters → builder options (metres, except workers).
 _OPTIONS = {
+    "grasp_type": "--grasp-type",
     "resolution": "--resolution",
     "height_min": "--height-min",
     "height_max": "--height-max",
@@ -90,7 +92,10 @@ class BuildRunner:
     # --- starting ------------------------------------------------------------------------
 
     def build_params(self, hand: str, overrides: dict[str, Any]) -> dict[str, Any]:
-        params: dict[str, Any] = {"resolution": self._settings.build_resolution}
+        params: dict[str, Any] = {
+            "grasp_type": DEFAULT_GRASP_TYPE,
+            "resolution": self._settings.build_resolution,
+        }
         if self._settings.build_workers is not None:
             params["workers"] = self._settings.build_workers
         params.update({k: v for k, v in overrides.items() if v is not None and k in _OPTIONS})

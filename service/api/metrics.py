@@ -58,14 +58,14 @@ class Metrics:
         )
         self.active_version = Gauge(
             "grasp_active_table_version",
-            "Version of the table set served for each hand",
-            ["hand"],
+            "Version of the table set served for each hand and grasp type",
+            ["hand", "grasp_type"],
             registry=self.registry,
         )
         self.table_swaps = Counter(
             "grasp_table_swaps",
             "Times a newly active table set was loaded",
-            ["hand"],
+            ["hand", "grasp_type"],
             registry=self.registry,
         )
         self.build_jobs = Counter(

@@ -25,6 +25,7 @@ from service.core.grasp import (
     table_grasp,
 )
 from service.core.hand.model import Execution, HandModel
+from service.core.hand.roles import DEFAULT_GRASP_TYPE, DEFAULT_ORDER
 from service.core.solve.quality import QualityParams
 
 
@@ -65,15 +66,22 @@ def pose_of(request: GraspRequest) -> Pose | None:
     return None if pose is None else Pose.from_position_quaternion(pose.position, pose.orientation)
 
 
-def served_table(state: AppState, name: str | None) -> ServedTable:
-    """The served table of the hand a request names (or the default), its kernels ready;
-    raises ``warming_up``, ``unknown_hand`` or ``no_table``."""
+def served_table(state: AppState, name: str | None, kind: str = DEFAULT_GRASP_TYPE) -> ServedTable:
+    """The served table of grasp type ``kind`` of the hand a request names (or the
+    default), its kernels ready; raises ``warming_up``, ``unknown_hand`` or ``no_table``."""
     state.require_kernels()
     hand = resolve_hand(name, state.settings.default_hand)
-    served = state.served(hand)
+    served = state.served(hand, kind)
     if served is None:
-        raise state.no_table(hand)
+        raise state.no_table(hand, kind)
     return served
+
+
+def default_kinds(state: AppState, name: str | None) -> list[str]:
+    """The grasp types a request without one tries, in :data:`DEFAULT_ORDER`: the default
+    type always (its absence is the error), the others where the hand has a served set."""
+    hand = resolve_hand(name, state.settings.default_hand)
+    return [k for k in DEFAULT_ORDER if k == DEFAULT_GRASP_TYPE or state.served(hand, k)]
 
 
 def table_query(state: AppState, request: GraspRequest) -> GraspAnswer | Deferred:
@@ -84,10 +92,28 @@ def table_query(state: AppState, request: GraspRequest) -> GraspAnswer | Deferre
     the climb. Where the climb misses too, the :class:`Deferred` query for
     :func:`finish_search`, off the loop.
 
+    Without a grasp type, the first of :data:`DEFAULT_ORDER` whose served table takes the
+    size answers (the refusal is the default type's where none does).
+
     ``state`` is the app's :class:`~service.api.state.AppState`. Raises ``warming_up``,
     ``unknown_hand``, ``no_table``, ``out_of_range`` or ``ungraspable``.
     """
-    table = served_table(state, request.hand).table
+    if request.grasp_type is not None:
+        return _table_query(state, request, request.grasp_type)
+    first: ApiError | None = None
+    for kind in default_kinds(state, request.hand):
+        try:
+            return _table_query(state, request, kind)
+        except ApiError as exc:
+            if exc.status != 422 or exc.code == "unknown_hand":
+                raise
+            first = first or exc
+    assert first is not None  # the default type is always tried
+    raise first
+
+
+def _table_query(state: AppState, request: GraspRequest, kind: str) -> GraspAnswer | Deferred:
+    table = served_table(state, request.hand, kind).table
     result = table_grasp(
         table, request.height, request.width, pose=pose_of(request), full_search=False,
         execution=execution_of(request, table.model),
@@ -109,16 +135,20 @@ def grasp_optimal(
     pose: Pose | None,
     quality: QualityParams,
     execution: Execution | None = None,
+    kind: str = DEFAULT_GRASP_TYPE,
 ) -> GraspAnswer:
-    """One object by the full search (far longer than a table answer: ``bench/bench_core.py``,
-    docs/performance.md); run it off the loop."""
+    """One object by the full search of grasp type ``kind`` (far longer than a table answer:
+    ``bench/bench_core.py``, docs/performance.md); run it off the loop."""
     table = None if served is None else served.table
-    return answered(optimal_grasp(model, table, h, w, quality, pose=pose, execution=execution))
+    return answered(
+        optimal_grasp(model, table, h, w, quality, pose=pose, execution=execution, kind=kind)
+    )
 
 
 __all__ = [
     "MAX_OPTIMAL_SIZE",
     "answered",
+    "default_kinds",
     "execution_of",
     "execution_over",
     "grasp_optimal",

@@ -26,6 +26,7 @@ from typing_extensions import TypedDict
 
 from service.api.errors import ErrorBody
 from service.api.wire import GraspAnswer
+from service.core.hand.roles import GraspTypeName
 
 # A quaternion whose norm is off by more than this is refused rather than normalised: 1e-3
 # passes float32 round-off and 4-decimal quaternions, and catches a wrong order or a typo.
@@ -113,6 +114,12 @@ class GraspRequest(_Inbound):
     method: Method = Field(
         "table", description="table: the active table set's surfaces; optimal: full search"
     )
+    grasp_type: GraspTypeName | None = Field(
+        None,
+        description="pinch (thumb and index), tripod (thumb, index and middle) or planar (the "
+        "paper's four fingers); default: the first of planar, tripod, pinch whose active table "
+        "set takes the size (GET /hands/{name} lists them)",
+    )
     object_pose: ObjectPose | None = Field(
         None, description="if given, the wrist pose is returned in the same world frame"
     )
@@ -159,6 +166,12 @@ class BoxGraspRequest(_Inbound):
     support: SupportIn | None = Field(
         None, description="e.g. the table the box stands on: no hand link may cross it"
     )
+    grasp_type: GraspTypeName | None = Field(
+        None,
+        description="only this grasp type; default: every type with an active table set, "
+        "ranked planar, then tripod, then pinch (more contacts first), each type's grasps in "
+        "its own rank order",
+    )
     max_candidates: Annotated[int, Field(strict=True, ge=1, le=MAX_BOX_CANDIDATES)] = Field(
         5, description=f"how many ranked grasps to answer, 1 to {MAX_BOX_CANDIDATES}"
     )
@@ -178,6 +191,7 @@ class BoxAxes(TypedDict):
 
 class BoxCandidate(TypedDict):
     rank: int
+    grasp_type: Annotated[str, Field(description="pinch, tripod or planar")]
     box_axes: BoxAxes
     depth: Annotated[float, Field(description="m from the approached face to the grasp plane")]
     width: float
@@ -190,9 +204,13 @@ class BoxCandidate(TypedDict):
 
 class BoxGraspResponse(TypedDict):
     hand: str
-    table_version: int
+    table_version: Annotated[
+        int, Field(description="the first candidate's table set (each answer names its own)")
+    ]
     count: int
-    considered: Annotated[int, Field(description="ways of taking the box enumerated (24)")]
+    considered: Annotated[
+        int, Field(description="ways of taking the box enumerated (24 per grasp type tried)")
+    ]
     candidates: list[BoxCandidate]
 
 
@@ -248,6 +266,13 @@ class FingertipOut(BaseModel):
     radius: float = Field(description="m")
 
 
+class GraspTypeOut(BaseModel):
+    name: GraspTypeName
+    roles: list[str] = Field(description="the fingers it touches the object with")
+    description: str
+    active_table_version: int | None = Field(description="the table set served; null: none")
+
+
 class HandSummary(BaseModel):
     name: str
     root_link: str = Field(description="the URDF link the answers' wrist pose is the pose of")
@@ -255,7 +280,12 @@ class HandSummary(BaseModel):
     fingertips: dict[str, FingertipOut] = Field(description="per role: thumb, index, middle, ring")
     shipped: bool = Field(description="shipped with the service; false: imported")
     default: bool = Field(description="the hand of requests that name none (GRASP_DEFAULT_HAND)")
-    active_table_version: int | None = Field(description="the table set served; null: none")
+    active_table_version: int | None = Field(
+        description="the table set served of the default grasp type (planar); null: none"
+    )
+    grasp_types: list[GraspTypeOut] = Field(
+        description="the grasp types the hand can take and the table set served for each"
+    )
 
 
 class JointOut(BaseModel):
@@ -317,7 +347,12 @@ class HandDetail(BaseModel):
     source: dict[str, str]
     shipped: bool = Field(description="shipped with the service; false: imported")
     default: bool = Field(description="the hand of requests that name none (GRASP_DEFAULT_HAND)")
-    active_table_version: int | None = Field(description="the table set served; null: none")
+    active_table_version: int | None = Field(
+        description="the table set served of the default grasp type (planar); null: none"
+    )
+    grasp_types: list[GraspTypeOut] = Field(
+        description="the grasp types the hand can take and the table set served for each"
+    )
 
 
 # --- table sets ------------------------------------------------------------------------------
@@ -326,6 +361,7 @@ class HandDetail(BaseModel):
 class TableSetSummary(BaseModel):
     version: int
     hand: str
+    grasp_type: str = Field(description="the grasp type of the set: pinch, tripod or planar")
     status: str
     active: bool
     created_at: datetime
@@ -400,6 +436,10 @@ class RebuildRequest(_Inbound):
     builder's defaults."""
 
     hand: Annotated[str, Field(strict=True, min_length=1, max_length=64)] | None = None
+    grasp_type: GraspTypeName | None = Field(
+        default=None,
+        description="the grasp type to build a table set of (default: planar, the paper's)",
+    )
     resolution: PositiveLength | None = None
     height_min: PositiveLength | None = None
     height_max: PositiveLength | None = None

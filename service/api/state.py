@@ -36,6 +36,7 @@ from service.api.metrics import Metrics
 from service.api.served import HandContext, HandRegistry, KnownHand, ServedTable
 from service.api.table_cache import TableCache
 from service.core.hand.model import HandModel
+from service.core.hand.roles import DEFAULT_GRASP_TYPE, GRASP_TYPES
 from service.core.warmup import KernelLoadWatch, is_warm, warm_kernels
 from service.core.warmup import progress as kernel_progress
 from service.settings import Settings
@@ -71,10 +72,9 @@ class AppState:
         self._tune = tune
         self.started_at: datetime = utcnow()
         self._next_build_lock = threading.Lock()
-        # GRASP_BUILD_HANDS still to build (after the default hand), in order
-        self._pending_builds: list[str] = [
-            hand for hand in settings.build_order() if hand != settings.default_hand
-        ]
+        # (hand, grasp type) still to build after the default hand's planar set, in order:
+        # GRASP_BUILD_TYPES of the default hand, then of each GRASP_BUILD_HANDS hand
+        self._pending_builds: list[tuple[str, str]] = settings.build_plan()
 
     @classmethod
     def start(cls, settings: Settings, metrics: Metrics, *, tune: bool = False) -> AppState:
@@ -161,10 +161,11 @@ class AppState:
                 )
 
     def start_next_build(self) -> None:
-        """Start the build of the next ``GRASP_BUILD_HANDS`` hand without a served table set,
-        once per server start: only when no build runs and the default hand's build is not
-        waiting for a retry (the default hand comes first). A hand built by another worker or
-        replica since this server started (its newest job is younger) is not built again."""
+        """Start the build of the next (hand, grasp type) of ``Settings.build_plan`` without
+        a served table set, once per server start: only when no build runs and the default
+        hand's build is not waiting for a retry (the default hand's planar set comes first).
+        A set built by another worker or replica since this server started (its newest job is
+        younger) is not built again."""
         if not self._pending_builds or not self._next_build_lock.acquire(blocking=False):
             return
         try:
@@ -179,25 +180,29 @@ class AppState:
         with self.factory() as session:
             if repository.running_job(session) is not None:
                 return
-            for hand in list(self._pending_builds):
-                if self.tables.get(hand) is not None or self.hands.get(hand) is None:
-                    self._pending_builds.remove(hand)
+            for hand, kind in list(self._pending_builds):
+                if self.tables.get(hand, kind) is not None or self.hands.get(hand) is None:
+                    self._pending_builds.remove((hand, kind))
                     continue
-                jobs = repository.recent_jobs(session, hand, 1)
+                jobs = [
+                    j
+                    for j in repository.recent_jobs(session, hand, 2 * len(GRASP_TYPES))
+                    if (j.params or {}).get("grasp_type", DEFAULT_GRASP_TYPE) == kind
+                ]
                 if jobs and jobs[0].created_at >= self.started_at:
-                    self._pending_builds.remove(hand)
+                    self._pending_builds.remove((hand, kind))
                     continue
                 break
             else:
                 return
         try:
-            job = self.runner.start(hand)
+            job = self.runner.start(hand, {"grasp_type": kind})
         except JobAlreadyRunning:
             return  # another worker started a build meanwhile: try again at the next poll
-        self._pending_builds.remove(hand)
+        self._pending_builds.remove((hand, kind))
         log.info(
             "no active table set: started a GRASP_BUILD_HANDS build",
-            extra={"job": job.id, "hand": hand},
+            extra={"job": job.id, "hand": hand, "grasp_type": kind},
         )
 
     # --- kernels ---------------------------------------------------------------------------
@@ -268,8 +273,8 @@ class AppState:
             self._searches = CapacityLimiter(self.heavy_threads())
         return await anyio.to_thread.run_sync(work, limiter=self._searches)
 
-    def served(self, hand: str) -> ServedTable | None:
-        return self.tables.get(hand)
+    def served(self, hand: str, kind: str = DEFAULT_GRASP_TYPE) -> ServedTable | None:
+        return self.tables.get(hand, kind)
 
     def why_not_served(self, hand: str) -> str:
         """Why ``hand`` has no table set, and what the server is doing about it."""
@@ -297,12 +302,23 @@ class AppState:
         otherwise."""
         return self.known_hand(hand).context
 
-    def no_table(self, hand: str) -> ApiError:
-        """The error for a hand without a served table set: 503 ``no_table`` naming it and
-        why, or 422 ``unknown_hand`` when the store has no such hand (requests name hands
-        freely; this is where an unknown one is found, off the path of a served one)."""
+    def no_table(self, hand: str, kind: str = DEFAULT_GRASP_TYPE) -> ApiError:
+        """The error for a hand without a served table set of grasp type ``kind``: 503
+        ``no_table`` naming it and why (the default type: the server is not ready for the
+        hand yet), 422 ``grasp_type_not_served`` for another type (it is served once built),
+        or 422 ``unknown_hand`` when the store has no such hand (requests name hands freely;
+        this is where an unknown one is found, off the path of a served one)."""
         if self.hands.get(hand) is None:
             return self.unknown_hand(hand)
+        if kind != DEFAULT_GRASP_TYPE:
+            refused = self.tables.refused(hand, kind)
+            why = (
+                f"hand {hand!r} has no active table set of grasp type {kind!r}"
+                + (f" ({refused})" if refused else "")
+                + f'; POST /admin/rebuild with {{"hand": "{hand}", "grasp_type": '
+                f'"{kind}"}} builds one'
+            )
+            return ApiError(422, "grasp_type_not_served", why, "grasp_type")
         return ApiError(503, "no_table", self.why_not_served(hand))
 
     # --- the poller ------------------------------------------------------------------------

@@ -11,14 +11,13 @@ request.
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, NotRequired
 
 import orjson
 from pydantic import ConfigDict, Field, TypeAdapter, with_config
 from typing_extensions import TypedDict
 
 from service.core.answer import GraspAnswer as CoreAnswer
-from service.core.hand.roles import FINGER_ROLES
 
 Vector3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 
@@ -49,10 +48,12 @@ class TipAngles(TypedDict):
 
 
 class Fingertips(TypedDict):
+    """The grasp type's fingers (``roles``): a pinch has no middle or ring finger here."""
+
     thumb: TipAngles
     index: TipAngles
-    middle: TipAngles
-    ring: TipAngles
+    middle: NotRequired[TipAngles]
+    ring: NotRequired[TipAngles]
 
 
 class VirtualJoints(TypedDict):
@@ -66,10 +67,12 @@ class Contact(TypedDict):
 
 
 class Contacts(TypedDict):
+    """The grasp type's fingers (``roles``): a pinch has no middle or ring finger here."""
+
     thumb: Contact
     index: Contact
-    middle: Contact
-    ring: Contact
+    middle: NotRequired[Contact]
+    ring: NotRequired[Contact]
 
 
 class Quality(TypedDict):
@@ -145,6 +148,13 @@ class GraspAnswer(TypedDict):
     ]  # fmt: skip
     region: int | None
     method: Literal["table", "optimal"]
+    grasp_type: Annotated[
+        str,
+        Field(description="the grasp type answered: pinch, tripod or planar (GET /hands/{name})"),
+    ]
+    roles: Annotated[
+        list[str], Field(description="the fingers the grasp type touches the object with")
+    ]
     height: float
     width: float
     wrist: Wrist
@@ -184,6 +194,8 @@ def to_wire(a: CoreAnswer) -> GraspAnswer:
         "table_version": a.table_version,
         "region": a.region,
         "method": a.method,
+        "grasp_type": a.grasp_type,
+        "roles": a.roles,
         "height": a.height,
         "width": a.width,
         "wrist": wrist,
@@ -223,12 +235,12 @@ def to_wire(a: CoreAnswer) -> GraspAnswer:
             "wrist": {"theta_h4": w[0], "theta_h5": w[1], "theta_h6": w[2]},
             "fingertips": {  # type: ignore[typeddict-item]
                 role: {"theta_11": t[0], "theta_12": t[1]}
-                for role, t in zip(FINGER_ROLES, a.tip_angles, strict=True)
+                for role, t in zip(a.roles, a.tip_angles, strict=True)
             },
         },
         "contacts": {  # type: ignore[typeddict-item]
             role: {"point": c, "fingertip_centre": t}
-            for role, c, t in zip(FINGER_ROLES, a.contacts, a.tip_centres, strict=True)
+            for role, c, t in zip(a.roles, a.contacts, a.tip_centres, strict=True)
         },
         "quality": {"q": q[0], "hand": q[1], "fingertips": q[2], "height": q[3]},
         "allowed_height": a.allowed_height,

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from service.core.hand.model import Execution, HandModel
-from service.core.hand.roles import FINGER_ROLES, N_FINGERS
+from service.core.hand.roles import DEFAULT_GRASP_TYPE, FINGER_ROLES, grasp_type
 from service.core.kinematics.rotations import (
     Matrix3,
     matrix_from_quaternion,
@@ -23,7 +23,7 @@ from service.core.kinematics.rotations import (
 )
 from service.core.postures.compute import Postures, grasp_postures, many_postures
 from service.core.solve import ik, layout
-from service.core.solve.configurations import STATUS_TEXT, Configurations
+from service.core.solve.configurations import STATUS_TEXTS, Configurations
 
 HEIGHT_TOL = ik.HEIGHT_TOL  # as in Configurations.valid and the compiled table path
 
@@ -43,8 +43,9 @@ class GraspAnswer:
     """One grasp, every position in ``frame`` (the object frame O, or the caller's world).
 
     One flat object, cheap to make at every query; :mod:`service.api.wire` writes it as the
-    ``/grasp`` answer (and documents that schema). Per-finger lists are in
-    :data:`~service.core.hand.roles.FINGER_ROLES` order; joint lists in ``joint_names``'.
+    ``/grasp`` answer (and documents that schema). Per-finger lists hold the grasp type's
+    fingers (``roles``, in :data:`~service.core.hand.roles.FINGER_ROLES` order); joint lists
+    are in ``joint_names``'.
     """
 
     hand: str
@@ -79,6 +80,8 @@ class GraspAnswer:
     within_limits: bool
     valid: bool
     status: str
+    grasp_type: str  # service.core.hand.roles.GRASP_TYPES
+    roles: list[str]  # the fingers of the per-finger lists: the grasp type's, in role order
 
     @property
     def q(self) -> float:
@@ -147,16 +150,19 @@ def answer_from_row(
     postures: Postures,
     execution: Execution,
     physics: PhysicsSummary | None = None,
+    kind: str = DEFAULT_GRASP_TYPE,
 ) -> GraspAnswer:
-    """The answer for one solver row (``layout.row_size(joints)`` floats) and its postures;
-    positions in O, or in the world frame when ``world_from_object`` is given."""
+    """The answer for one solver row (``layout.row_size(joints)`` floats) of grasp type
+    ``kind`` and its postures; positions in O, or in the world frame when
+    ``world_from_object`` is given."""
+    used = grasp_type(kind).used
     rot = layout.WRIST_ROTATION.of(row)
     pos = list(layout.WRIST_POSITION.of(row))
     pre_pos = postures.pregrasp_wrist_position
     direction = postures.approach
     ref = list(layout.REFERENCE.of(row))
-    tips = [list(layout.TIP_CENTRES.finger(row, f)) for f in range(N_FINGERS)]
-    contacts = [list(layout.CONTACTS.finger(row, f)) for f in range(N_FINGERS)]
+    tips = [list(layout.TIP_CENTRES.finger(row, f)) for f in used]
+    contacts = [list(layout.CONTACTS.finger(row, f)) for f in used]
     frame: Literal["object", "world"] = "object"
     if world_from_object is not None:
         rot = world_from_object.rotate(rot)
@@ -174,9 +180,10 @@ def answer_from_row(
         postures.squeeze, direction, postures.desired_distance, postures.min_distance, pre_pos,
         execution, postures.clearance, postures.squeeze_clamped, physics,
         list(layout.WRIST_ANGLES.of(row)),
-        [list(layout.TIP_ANGLES.finger(row, f)) for f in range(N_FINGERS)], contacts, tips,
+        [list(layout.TIP_ANGLES.finger(row, f)) for f in used], contacts, tips,
         list(layout.QUALITY.of(row)), row[layout.HALLOW], row[layout.INLIM] > 0.5,
-        row_valid(row, height), STATUS_TEXT.get(status, f"status {status}"),
+        row_valid(row, height), STATUS_TEXTS[kind].get(status, f"status {status}"), kind,
+        [FINGER_ROLES[f] for f in used],
     )  # fmt: skip
 
 
@@ -188,11 +195,14 @@ def grasp_answers(
     table_version: int | None = None,
     regions: Sequence[int | None] | None = None,
     world_from_object: Pose | None = None,
+    kind: str = DEFAULT_GRASP_TYPE,
 ) -> list[GraspAnswer]:
-    """:func:`answer_from_row` for every configuration of a batch, with the hand's default
-    execution (an unsolved row's postures are NaN, null in JSON)."""
+    """:func:`answer_from_row` for every configuration of a batch of grasp type ``kind``,
+    with the hand's default execution (an unsolved row's postures are NaN, null in JSON)."""
     names = model.actuated_joint_names
-    postures = many_postures(model, configs.rows, configs.heights, configs.widths, model.execution)
+    postures = many_postures(
+        model, configs.rows, configs.heights, configs.widths, model.execution, kind
+    )
     return [
         answer_from_row(
             configs.rows[k].tolist(),
@@ -207,6 +217,7 @@ def grasp_answers(
             world_from_object=world_from_object,
             postures=postures[k],
             execution=model.execution,
+            kind=kind,
         )
         for k in range(configs.n)
     ]
@@ -237,11 +248,13 @@ def ungraspable(h: float, w: float, why: str, reason: RefusalReason) -> Refusal:
     )
 
 
-def invalid_reason(model: HandModel, row: Sequence[float], h: float) -> str:
-    """Why a solved row is not a valid configuration, in words."""
+def invalid_reason(
+    model: HandModel, row: Sequence[float], h: float, kind: str = DEFAULT_GRASP_TYPE
+) -> str:
+    """Why a solved row of grasp type ``kind`` is not a valid configuration, in words."""
     status = int(row[layout.STATUS])
     if status != ik.OK:
-        return STATUS_TEXT.get(status, f"solver status {status}")
+        return STATUS_TEXTS[kind].get(status, f"solver status {status}")
     joints = layout.joints(row, len(model.actuated_joint_names))
     for name, q in zip(model.actuated_joint_names, joints, strict=True):
         spec = model.joint(name)
@@ -250,7 +263,8 @@ def invalid_reason(model: HandModel, row: Sequence[float], h: float) -> str:
                 f"joint {name} would be at {q:.4f} rad, outside its range "
                 f"[{spec.lower:.4f}, {spec.upper:.4f}]"
             )
-    for f, role in enumerate(FINGER_ROLES):
+    for f in grasp_type(kind).used:
+        role = FINGER_ROLES[f]
         for k, ((lo, hi), label) in enumerate(zip(model.tip_ranges, ("11", "12"), strict=True)):
             a = layout.TIP_ANGLES.finger(row, f)[k]
             if not lo - ik.LIMIT_TOL <= a <= hi + ik.LIMIT_TOL:
@@ -278,17 +292,18 @@ def row_answer(
     execution: Execution | None,
     physics: PhysicsSummary | None = None,
     postures: Postures | None = None,
+    kind: str = DEFAULT_GRASP_TYPE,
 ) -> GraspAnswer | Refusal:
-    """One solved row as the answer (its postures computed unless given), or why it is not
-    a valid configuration."""
+    """One solved row of grasp type ``kind`` as the answer (its postures computed unless
+    given), or why it is not a valid configuration."""
     if not row_valid(row, h):
-        return ungraspable(h, w, invalid_reason(model, row, h), "no_valid_configuration")
+        return ungraspable(h, w, invalid_reason(model, row, h, kind), "no_valid_configuration")
     used = model.execution if execution is None else execution
     if postures is None:
-        postures = grasp_postures(model, row, h, w, used)
+        postures = grasp_postures(model, row, h, w, used, kind)
     return answer_from_row(
         row, h, w, hand=model.name, root_link=model.root_link,
         joint_names=model.actuated_joint_names, method=method, table_version=table_version,
         region=region, world_from_object=pose, postures=postures, execution=used,
-        physics=physics,
+        physics=physics, kind=kind,
     )  # fmt: skip

@@ -25,7 +25,9 @@ from service.core.answer import (
     ungraspable,
 )
 from service.core.box.grasps import Box, BoxGrasp, BoxRefusal, Support, box_grasps
+from service.core.hand.canonical import arrays_for_model
 from service.core.hand.model import Execution, HandModel
+from service.core.hand.roles import DEFAULT_GRASP_TYPE
 from service.core.postures.compute import Postures, many_postures
 from service.core.solve import layout
 from service.core.solve.quality import QualityParams
@@ -117,7 +119,7 @@ def table_grasp(
     return row_answer(
         table.model, row, h, w, method="table", table_version=table.version, region=region,
         pose=pose, execution=used, physics=table.region_physics(region, execution),
-        postures=postures,
+        postures=postures, kind=table.grasp_type,
     )  # fmt: skip
 
 
@@ -130,6 +132,7 @@ def finish_search(query: Deferred) -> GraspAnswer | Refusal:
         table_version=query.table.version, region=query.region, pose=query.pose,
         execution=query.execution,
         physics=query.table.region_physics(query.region, query.execution),
+        kind=query.table.grasp_type,
     )  # fmt: skip
 
 
@@ -161,7 +164,9 @@ def table_grasps(
         configs, _ = table_configurations(table, h[todo], w[todo], threads=threads)
         asked = [None] * todo.size if executions is None else [executions[k] for k in todo.tolist()]
         used = [table.model.execution if e is None else e for e in asked]
-        postures = many_postures(table.model, configs.rows, h[todo], w[todo], used)
+        postures = many_postures(
+            table.model, configs.rows, h[todo], w[todo], used, table.grasp_type
+        )
     for k, n in enumerate(position.tolist()):
         hk, wk = float(h[k]), float(w[k])
         if n < 0:
@@ -177,6 +182,7 @@ def table_grasps(
             table_version=table.version, region=region,
             pose=None if poses is None else poses[k], execution=used[n],
             physics=table.region_physics(region, used[n]), postures=postures[n],
+            kind=table.grasp_type,
         )  # fmt: skip
 
 
@@ -189,10 +195,13 @@ def optimal_grasp(
     *,
     pose: Pose | None = None,
     execution: Execution | None = None,
+    kind: str = DEFAULT_GRASP_TYPE,
 ) -> GraspAnswer | Refusal:
-    """One object by the full search (steps i + viii), cold and, where ``table`` covers the
-    size, also from its P_T-C (the better is kept; the answer names that table set);
-    each search timed by ``bench/bench_core.py`` (docs/performance.md)."""
+    """One object by the full search (steps i + viii) of grasp type ``kind`` (``table``'s,
+    when given), cold and, where ``table`` covers the size, also from its P_T-C (the better
+    is kept; the answer names that table set); each search timed by ``bench/bench_core.py``
+    (docs/performance.md)."""
+    kind = kind if table is None else table.grasp_type
     h, w = float(height), float(width)
     for name, value in (("height", h), ("width", w)):
         if value > MAX_OPTIMAL_SIZE:
@@ -201,12 +210,12 @@ def optimal_grasp(
             )
     covers = table is not None and table.locate(h, w).reference is not None
     used = table if covers else None
-    hand = model if used is None else used.hand_arrays
+    hand = arrays_for_model(model, kind) if used is None else used.hand_arrays
     configs = optimal_with_table(used, hand, [h], [w], quality)
     return row_answer(
         model, configs.rows[0].tolist(), h, w, method="optimal",
         table_version=None if used is None else used.version, region=None, pose=pose,
-        execution=execution,
+        execution=execution, kind=kind,
     )  # fmt: skip
 
 

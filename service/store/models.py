@@ -42,6 +42,8 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
+from service.core.hand.roles import DEFAULT_GRASP_TYPE
+
 # Stable constraint names, so that migrations (and SQLite batch rebuilds) can address them.
 NAMING_CONVENTION: dict[str, str] = {
     "ix": "ix_%(column_0_label)s",
@@ -54,6 +56,7 @@ NAMING_CONVENTION: dict[str, str] = {
 HAND_NAME_LENGTH = 64
 JOB_ID_LENGTH = 32  # uuid4().hex
 STATE_LENGTH = 16
+GRASP_TYPE_LENGTH = 16
 
 
 def utcnow() -> datetime:
@@ -153,6 +156,10 @@ class TableSet(Base):
 
     version: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
     hand: Mapped[str] = mapped_column(ForeignKey("hands.name"), index=True)
+    # service.core.hand.roles.GRASP_TYPES; sets built before grasp types were data are planar
+    grasp_type: Mapped[str] = mapped_column(
+        String(GRASP_TYPE_LENGTH), default=DEFAULT_GRASP_TYPE, server_default=DEFAULT_GRASP_TYPE
+    )
     hand_sha256: Mapped[str] = mapped_column(String(64))
     hand_model: Mapped[str | None] = mapped_column(Text)
     status: Mapped[str] = mapped_column(String(STATE_LENGTH))
@@ -285,11 +292,15 @@ class BuildJob(Base):
 
 
 class ActiveTableSet(Base):
-    """The served table set of a hand: the one pointer that publishing and rollback flip."""
+    """The served table set of a hand and grasp type: the one pointer that publishing and
+    rollback flip."""
 
     __tablename__ = "active_table_sets"
 
     hand: Mapped[str] = mapped_column(ForeignKey("hands.name"), primary_key=True)
+    grasp_type: Mapped[str] = mapped_column(
+        String(GRASP_TYPE_LENGTH), primary_key=True, server_default=DEFAULT_GRASP_TYPE
+    )
     # No cascade: the database refuses to delete the set that is being served.
     table_set_version: Mapped[int] = mapped_column(ForeignKey("table_sets.version"))
     activated_at: Mapped[datetime] = mapped_column(default=utcnow)

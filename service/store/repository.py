@@ -24,6 +24,7 @@ import numpy.typing as npt
 from sqlalchemy import delete, select
 from sqlalchemy.orm import Session
 
+from service.core.hand.roles import DEFAULT_GRASP_TYPE, GRASP_TYPES
 from service.store import convert
 from service.store.errors import (
     HandModelMismatch,
@@ -72,6 +73,7 @@ __all__ = [
     "SAMPLE_COLUMNS",
     "activate",
     "active_version",
+    "active_versions",
     "check_hand_model",
     "count_regions",
     "count_samples",
@@ -179,13 +181,18 @@ def create_table_set(
 
     ``grid_heights``/``grid_widths`` are the grid's coordinates in metres, ascending; a
     sample's ``i``/``j`` index into them. ``hand_model`` is the model document the set is
-    built with (default: the hand row's); the set keeps it, unchanged, for good.
+    built with (default: the hand row's); the set keeps it, unchanged, for good. Its grasp
+    type is ``params["grasp_type"]`` (default the paper's, planar).
     """
     hand_row = get_hand(session, hand)
+    kind = str(params.get("grasp_type", DEFAULT_GRASP_TYPE))
+    if kind not in GRASP_TYPES:
+        raise ValueError(f"unknown grasp type {kind!r}: one of {', '.join(GRASP_TYPES)}")
     model = hand_row.model_json if hand_model is None else hand_model
     json.loads(model)
     table_set = TableSet(
         hand=hand,
+        grasp_type=kind,
         hand_sha256=model_sha256(model),
         hand_model=model,
         status=TableSetStatus.BUILDING,
@@ -209,11 +216,15 @@ def get_table_set(session: Session, version: int) -> TableSet:
     return table_set
 
 
-def list_table_sets(session: Session, hand: str | None = None) -> list[TableSet]:
-    """All sets (of ``hand``, if given), oldest first, in every status."""
+def list_table_sets(
+    session: Session, hand: str | None = None, grasp_type: str | None = None
+) -> list[TableSet]:
+    """All sets (of ``hand`` and ``grasp_type``, if given), oldest first, in every status."""
     query = select(TableSet).order_by(TableSet.version)
     if hand is not None:
         query = query.where(TableSet.hand == hand)
+    if grasp_type is not None:
+        query = query.where(TableSet.grasp_type == grasp_type)
     return list(session.scalars(query.execution_options(populate_existing=True)))
 
 
@@ -306,7 +317,8 @@ def check_hand_model(table_set: TableSet, model_json: str) -> None:
 def activate(
     session: Session, hand: str, version: int, *, hand_model: str | None = None
 ) -> int | None:
-    """Serve the ``ready`` set ``version`` for ``hand``; the version served before, if any.
+    """Serve the ``ready`` set ``version`` for ``hand`` and the set's grasp type; the version
+    of that type served before, if any.
 
     The flip is one INSERT-or-UPDATE of the hand's pointer in the caller's transaction; the
     previous set and its rows are untouched, so rolling back is activating it again. With
@@ -324,27 +336,45 @@ def activate(
         raise TableSetNotReady(version, table_set.status)
     if hand_model is not None:
         check_hand_model(table_set, hand_model)
-    previous = active_version(session, hand)
+    kind = table_set.grasp_type
+    previous = active_version(session, hand, kind)
     upsert(
         session,
         ActiveTableSet,
-        {"hand": hand, "table_set_version": version, "activated_at": utcnow()},
-        key=("hand",),
+        {
+            "hand": hand,
+            "grasp_type": kind,
+            "table_set_version": version,
+            "activated_at": utcnow(),
+        },
+        key=("hand", "grasp_type"),
         changing=("table_set_version", "activated_at"),
     )
     return previous
 
 
-def active_version(session: Session, hand: str) -> int | None:
-    """The version served for ``hand``, or None if none was ever activated."""
+def active_version(session: Session, hand: str, grasp_type: str = DEFAULT_GRASP_TYPE) -> int | None:
+    """The version served for ``hand`` and ``grasp_type``, or None if none was activated."""
     return session.scalar(
-        select(ActiveTableSet.table_set_version).where(ActiveTableSet.hand == hand)
+        select(ActiveTableSet.table_set_version).where(
+            ActiveTableSet.hand == hand, ActiveTableSet.grasp_type == grasp_type
+        )
     )
+
+
+def active_versions(session: Session, hand: str) -> dict[str, int]:
+    """The version served for each grasp type of ``hand`` that has one."""
+    rows = session.execute(
+        select(ActiveTableSet.grasp_type, ActiveTableSet.table_set_version).where(
+            ActiveTableSet.hand == hand
+        )
+    )
+    return {str(kind): int(version) for kind, version in rows}
 
 
 def delete_table_set(session: Session, version: int) -> None:
     """Delete a set with its samples and regions; the active set is refused."""
     table_set = get_table_set(session, version)
-    if active_version(session, table_set.hand) == version:
+    if active_version(session, table_set.hand, table_set.grasp_type) == version:
         raise TableSetActive(version, table_set.hand)
     session.execute(delete(TableSet).where(TableSet.version == version))

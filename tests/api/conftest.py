@@ -39,6 +39,7 @@ def make_settings(url: str, **overrides: Any) -> Settings:
         "database_url": url,
         "admin_token": TOKEN,
         "build_on_start": False,
+        "build_types": ["planar"],  # the fake builder builds the mini planar set only
         "shipped_tables": False,  # tests seed or build their own (test_shipped_tables: imports)
         "table_poll_seconds": 0.05,
         "build_command": [sys.executable, FAKE_BUILDER],
@@ -63,7 +64,8 @@ def empty_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-def _copy(template: Path, target: Path) -> str:
+def copy_store(template: Path, target: Path) -> str:
+    """A copy of a template store (its WAL files too); its URL."""
     for suffix in ("", "-wal", "-shm"):
         source = template.with_name(template.name + suffix)
         if source.exists():
@@ -74,12 +76,12 @@ def _copy(template: Path, target: Path) -> str:
 @pytest.fixture
 def seeded_url(seeded_template: Path, tmp_path: Path) -> str:
     """A store with the mini table set active as version 1."""
-    return _copy(seeded_template, tmp_path / "grasp.db")
+    return copy_store(seeded_template, tmp_path / "grasp.db")
 
 
 @pytest.fixture
 def empty_url(empty_template: Path, tmp_path: Path) -> str:
-    return _copy(empty_template, tmp_path / "grasp.db")
+    return copy_store(empty_template, tmp_path / "grasp.db")
 
 
 def kill_builders(app: Any) -> None:
@@ -117,7 +119,7 @@ def shared_client(
     seeded_template: Path, tmp_path_factory: pytest.TempPathFactory
 ) -> Iterator[TestClient]:
     """One app for a module of read-only tests."""
-    url = _copy(seeded_template, tmp_path_factory.mktemp("shared") / "grasp.db")
+    url = copy_store(seeded_template, tmp_path_factory.mktemp("shared") / "grasp.db")
     with serve(make_settings(url)) as c:
         yield c
 

@@ -109,7 +109,7 @@ def test_rebuild_publishes_a_new_version_and_rollback_restores_the_old(
     # Counted once the server has reaped the finished builder process.
     wait_for(lambda: 'grasp_build_jobs_total{state="succeeded"} 1.0' in client.get("/metrics").text)
     metrics = client.get("/metrics").text
-    assert 'grasp_active_table_version{hand="allegro_right"} 2.0' in metrics
+    assert 'grasp_active_table_version{grasp_type="planar",hand="allegro_right"} 2.0' in metrics
     assert 'grasp_build_duration_seconds_count{state="succeeded"} 1.0' in metrics
     (total,) = [x for x in metrics.splitlines() if x.startswith("grasp_build_duration_seconds_sum")]
     assert 0 < float(total.split()[-1]) < 600

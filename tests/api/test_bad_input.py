@@ -15,7 +15,7 @@ from fastapi.testclient import TestClient
 
 from service.api.body_limit import BodyLimitMiddleware
 from service.settings import Settings
-from tests.api.conftest import TOKEN, _copy, make_settings, serve
+from tests.api.conftest import TOKEN, copy_store, make_settings, serve
 
 GOOD = {"height": 0.02, "width": 0.04}
 POSE = {"position": [0.0, 0.0, 0.5], "orientation": [0.0, 0.0, 0.0, 1.0]}
@@ -261,7 +261,7 @@ def padded(body: Any, size: int) -> bytes:
 def limited_client(
     seeded_template: Path, tmp_path_factory: pytest.TempPathFactory
 ) -> Iterator[TestClient]:
-    url = _copy(seeded_template, tmp_path_factory.mktemp("limited") / "grasp.db")
+    url = copy_store(seeded_template, tmp_path_factory.mktemp("limited") / "grasp.db")
     with serve(make_settings(url, max_body_bytes=LIMIT)) as c:
         yield c
 

@@ -17,6 +17,7 @@ from typing import NamedTuple
 import httpx
 import pytest
 
+from service.core.hand.roles import GRASP_TYPES
 from service.store import db, repository
 from tests.api.conftest import FAKE_BUILDER, KERNEL_TIMEOUT, wait_for
 from tests.api.test_hot_swap import QUERY, free_port
@@ -42,6 +43,7 @@ def service(url: str, log: Path, **env: str) -> Iterator[Server]:
         "GRASP_SHIPPED_TABLES": "false",  # these tests are about builds
         "FAKE_BUILD_MODE": "succeed",
         "FAKE_BUILD_SECONDS": "1.0",
+        "GRASP_BUILD_TYPES": "planar",  # the fake builder builds the mini planar set only
         **env,
     }
     with log.open("w") as err:
@@ -190,8 +192,8 @@ def test_several_workers_on_an_empty_store_start_exactly_one_first_build(tmp_pat
 
 
 def test_several_workers_on_an_empty_store_import_the_shipped_set_once(tmp_path: Path) -> None:
-    """GRASP_WORKERS=2 with the shipped tables: the parent imports the default hand's set
-    before the workers start; both serve it, and nothing is built."""
+    """GRASP_WORKERS=2 with the shipped tables: the parent imports the default hand's sets
+    before the workers start; both serve them, and nothing is built."""
     fresh = f"sqlite:///{tmp_path / 'fresh' / 'grasp.db'}"
     log = tmp_path / "server.log"
     with service(fresh, log, GRASP_WORKERS="2", GRASP_SHIPPED_TABLES="true") as server:
@@ -201,7 +203,10 @@ def test_several_workers_on_an_empty_store_import_the_shipped_set_once(tmp_path:
         sets = repository.list_table_sets(session, "allegro_right")
         jobs = repository.recent_jobs(session, "allegro_right", 10)
     engine.dispose()
-    assert [(s.status, s.job_id) for s in sets] == [("ready", None)], log.read_text()[-3000:]
+    # one set of each grasp type, each imported once
+    kinds = sorted(s.grasp_type for s in sets)
+    assert kinds == sorted(GRASP_TYPES), log.read_text()[-3000:]
+    assert {(s.status, s.job_id) for s in sets} == {("ready", None)}
     assert jobs == []
     assert "imported the shipped table set" in log.read_text()
 

@@ -105,7 +105,7 @@ def test_health_ready_and_metrics(shared_client: TestClient) -> None:
         'grasp_http_request_duration_seconds_bucket{le="0.001",method="GET",route="/healthz"}'
         in text
     )
-    assert 'grasp_active_table_version{hand="allegro_right"} 1.0' in text
+    assert 'grasp_active_table_version{grasp_type="planar",hand="allegro_right"} 1.0' in text
 
 
 def test_grasp_latency_per_method(shared_client: TestClient) -> None:

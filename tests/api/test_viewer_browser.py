@@ -21,7 +21,7 @@ import pytest
 
 from service.api.app import create_app
 from tests.api.browser import chromium, live_server
-from tests.api.conftest import KERNEL_TIMEOUT, _copy, make_settings
+from tests.api.conftest import KERNEL_TIMEOUT, copy_store, make_settings
 
 __all__ = ["chromium"]  # a fixture: pytest finds it by name in this module
 
@@ -40,7 +40,7 @@ BACKGROUND = np.array([0xF4, 0xF5, 0xF7])
 
 @pytest.fixture(scope="module")
 def server(seeded_template: Path, tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
-    url = _copy(seeded_template, tmp_path_factory.mktemp("viewer") / "grasp.db")
+    url = copy_store(seeded_template, tmp_path_factory.mktemp("viewer") / "grasp.db")
     app = create_app(make_settings(url))
     with live_server(app) as base:
         assert app.state.grasp.kernels_ready.wait(KERNEL_TIMEOUT), "kernels not ready"
@@ -243,7 +243,7 @@ def test_the_page_opens_on_the_services_default_hand(
     """A server whose default hand (GRASP_DEFAULT_HAND) is leap_right, neither the first hand
     of GET /hands nor the one with a table set: the page opens on leap_right; ``?hand=`` still
     wins. (The page above opens on allegro_right, this module's other server's default.)"""
-    url = _copy(seeded_template, tmp_path_factory.mktemp("viewer-default") / "grasp.db")
+    url = copy_store(seeded_template, tmp_path_factory.mktemp("viewer-default") / "grasp.db")
     app = create_app(make_settings(url, default_hand="leap_right"))
     with live_server(app) as base:
         assert app.state.grasp.kernels_ready.wait(KERNEL_TIMEOUT), "kernels not ready"

@@ -6,7 +6,17 @@ import ast
 import itertools
 from pathlib import Path
 
-from service.core.hand.roles import FINGER_ROLES, N_FINGERS, ON_FACE, OPPOSED, PRESSING, THUMB
+import pytest
+
+from service.core.hand.roles import (
+    DEFAULT_GRASP_TYPE,
+    FINGER_ROLES,
+    GRASP_TYPES,
+    N_FINGERS,
+    THUMB,
+    GraspType,
+    grasp_type,
+)
 from service.core.solve import layout
 
 CORE = Path(__file__).resolve().parents[2] / "service" / "core"
@@ -44,10 +54,28 @@ def test_no_core_module_but_the_roles_names_a_finger() -> None:
 
 
 def test_roles_are_positions_in_the_finger_order() -> None:
-    assert len(FINGER_ROLES) == N_FINGERS
-    assert FINGER_ROLES[THUMB] == "thumb" and FINGER_ROLES[OPPOSED] == "middle"
-    assert sorted({THUMB, OPPOSED, *ON_FACE}) == list(range(N_FINGERS))
-    assert set(PRESSING) == set(range(N_FINGERS)) - {THUMB}
+    assert len(FINGER_ROLES) == N_FINGERS and FINGER_ROLES[THUMB] == "thumb"
+
+
+def test_the_grasp_types_are_the_papers_a_tripod_and_a_pinch() -> None:
+    planar = GRASP_TYPES[DEFAULT_GRASP_TYPE]
+    assert DEFAULT_GRASP_TYPE == "planar"
+    # the paper: the thumb pushing against the middle finger, index and ring on its face
+    assert FINGER_ROLES[planar.opposed] == "middle"
+    assert {FINGER_ROLES[f] for f in planar.on_face} == {"index", "ring"}
+    assert planar.used == tuple(range(N_FINGERS)) and not planar.thumb_centred
+    assert grasp_type("pinch").used_roles == ("thumb", "index")
+    assert grasp_type("tripod").used_roles == ("thumb", "index", "middle")
+    assert grasp_type("tripod").thumb_centred
+    for kind in GRASP_TYPES.values():
+        assert set(kind.pressing) == set(kind.used) - {THUMB}
+
+
+def test_a_grasp_type_gives_each_finger_one_role_and_unknown_names_are_refused() -> None:
+    with pytest.raises(ValueError, match="one role"):
+        GraspType("bad", THUMB, (), False, "the thumb opposing itself")
+    with pytest.raises(ValueError, match=r"unknown grasp type 'power'.*pinch"):
+        grasp_type("power")
 
 
 def test_the_row_layout_is_contiguous_and_sized_by_the_fingers() -> None:

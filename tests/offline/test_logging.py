@@ -25,6 +25,7 @@ ROOT = Path(__file__).resolve().parents[2]
 TINY = [
     "--resolution", "0.01", "--height-min", "0.02", "--height-max", "0.04",
     "--width-min", "0.04", "--width-max", "0.06", "--workers", "1", "--off-grid-samples", "5",
+    "--grasp-type", "planar",
 ]  # fmt: skip
 PLAIN_LINE = re.compile(r"^\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\.\d{3}Z (debug|info|warning|error) \S+ ")
 

@@ -86,13 +86,19 @@ def grid_columns(heights: list[float], widths: list[float], seed: int = 0) -> di
 
 
 def build(
-    factory: sessionmaker[Session], *, finish: bool = True, seed: int = 0, hand: str = HAND
+    factory: sessionmaker[Session],
+    *,
+    finish: bool = True,
+    seed: int = 0,
+    hand: str = HAND,
+    grasp_type: str | None = None,
 ) -> int:
     """A table set on the small grid with every sample and one region; ready if ``finish``."""
+    params: dict[str, Any] = {"threshold": 1e-3}
+    if grasp_type is not None:
+        params["grasp_type"] = grasp_type
     with factory.begin() as session:
-        version = repository.create_table_set(
-            session, hand, {"threshold": 1e-3}, np.array(HEIGHTS), WIDTHS
-        )
+        version = repository.create_table_set(session, hand, params, np.array(HEIGHTS), WIDTHS)
         repository.insert_samples(session, version, grid_columns(HEIGHTS, WIDTHS, seed))
         repository.insert_regions(session, version, [REGION])
         if finish:
@@ -504,3 +510,27 @@ def test_a_set_keeps_the_hand_model_it_was_built_with(factory: sessionmaker[Sess
         with pytest.raises(HandModelMismatch):
             repository.activate(session, HAND, version, hand_model=json.dumps({"v": 2}))
         assert repository.activate(session, HAND, version, hand_model=built_with) is None
+
+
+def test_each_grasp_type_has_its_own_active_set(factory: sessionmaker[Session]) -> None:
+    planar = build(factory)  # no grasp type in its parameters: the paper's
+    pinch = build(factory, grasp_type="pinch")
+    pinch_2 = build(factory, grasp_type="pinch")
+    with factory.begin() as session:
+        assert repository.get_table_set(session, planar).grasp_type == "planar"
+        assert repository.activate(session, HAND, planar) is None
+        assert repository.activate(session, HAND, pinch) is None  # planar's stays
+        assert repository.activate(session, HAND, pinch_2) == pinch
+    with factory() as session:
+        assert repository.active_version(session, HAND) == planar
+        assert repository.active_version(session, HAND, "pinch") == pinch_2
+        assert repository.active_version(session, HAND, "tripod") is None
+        assert repository.active_versions(session, HAND) == {"planar": planar, "pinch": pinch_2}
+        listed = repository.list_table_sets(session, HAND, "pinch")
+        assert [t.version for t in listed] == [pinch, pinch_2]
+    with factory.begin() as session, pytest.raises(TableSetActive):
+        repository.delete_table_set(session, pinch_2)
+    with factory.begin() as session:
+        repository.delete_table_set(session, pinch)  # no longer served: it goes
+    with factory.begin() as session, pytest.raises(ValueError, match="unknown grasp type"):
+        repository.create_table_set(session, HAND, {"grasp_type": "power"}, HEIGHTS, WIDTHS)

@@ -13,7 +13,7 @@ from service.api.body import json_response, read_body
 from service.api.deps import StateDep
 from service.api.errors import ApiError, error_responses
 from service.api.examples import request_body
-from service.api.query import execution_over, served_table
+from service.api.query import default_kinds, execution_over, served_table
 from service.api.schemas import BoxGraspRequest, BoxGraspResponse
 from service.core.answer import Pose
 from service.core.box.search import FRAMES
@@ -32,7 +32,8 @@ router = APIRouter(tags=["grasp"])
 )
 async def grasp_box(request: Request, state: StateDep) -> Response:
     body = await read_body(request, BoxGraspRequest)
-    table = served_table(state, body.hand).table
+    kinds = [body.grasp_type] if body.grasp_type else default_kinds(state, body.hand)
+    tables = [served_table(state, body.hand, kind).table for kind in kinds]
     pose = Pose.from_position_quaternion(body.box.pose.position, body.box.pose.orientation)
     box = Box(np.array(body.box.size), np.array(pose.rot).reshape(3, 3), np.array(pose.pos))
     support = (
@@ -41,33 +42,48 @@ async def grasp_box(request: Request, state: StateDep) -> Response:
         else Support(np.array(body.support.normal), float(body.support.offset))
     )
     asked = body.execution
-    execution = None if asked is None else execution_over(table.model, asked)
+    execution = None if asked is None else execution_over(tables[0].model, asked)
     dedupe = body.symmetric == "dedupe"
-    result = await state.run_heavy(
-        lambda: box_grasps(
-            table,
-            box,
-            support=support,
-            max_candidates=body.max_candidates,
-            dedupe=dedupe,
-            execution=execution,
+
+    def each_type() -> list[list[BoxGrasp] | BoxRefusal]:
+        return [
+            box_grasps(
+                table,
+                box,
+                support=support,
+                max_candidates=body.max_candidates,
+                dedupe=dedupe,
+                execution=execution,
+            )
+            for table in tables
+        ]
+
+    results = await state.run_heavy(each_type)
+    pairs = zip(tables, results, strict=True)
+    ranked = [(t, c) for t, r in pairs if isinstance(r, list) for c in r]
+    if not ranked:
+        why = "; ".join(
+            f"{t.grasp_type}: {r.message}" if len(tables) > 1 else r.message
+            for t, r in zip(tables, results, strict=True)
+            if isinstance(r, BoxRefusal)
         )
-    )
-    if isinstance(result, BoxRefusal):
-        raise ApiError(422, "ungraspable", result.message)
-    return json_response(_ranked(table, result))
+        raise ApiError(422, "ungraspable", why)
+    return json_response(_ranked(ranked[: body.max_candidates], len(tables)))
 
 
-def _ranked(table: GraspTable, result: list[BoxGrasp]) -> dict[str, Any]:
-    """The answer, in the schema's field order (as FastAPI's ``response_model`` wrote it)."""
+def _ranked(ranked: list[tuple[GraspTable, BoxGrasp]], n_types: int) -> dict[str, Any]:
+    """The answer, in the schema's field order (as FastAPI's ``response_model`` wrote it):
+    the types in the order tried, each type's grasps in its own rank order."""
+    first = ranked[0][0]
     return {
-        "hand": table.hand,
-        "table_version": table.version,
-        "count": len(result),
-        "considered": len(FRAMES),
+        "hand": first.hand,
+        "table_version": first.version,
+        "count": len(ranked),
+        "considered": len(FRAMES) * n_types,
         "candidates": [
             {
-                "rank": c.rank,
+                "rank": rank,
+                "grasp_type": table.grasp_type,
                 "box_axes": {
                     "width": c.width_axis,
                     "approach_face": c.approach_face,
@@ -79,6 +95,6 @@ def _ranked(table: GraspTable, result: list[BoxGrasp]) -> dict[str, Any]:
                 "support_clearance": c.support_clearance,
                 "answer": c.answer,
             }
-            for c in result
+            for rank, (table, c) in enumerate(ranked, start=1)
         ],
     }

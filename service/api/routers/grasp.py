@@ -36,6 +36,7 @@ from service.api.query import (
 )
 from service.api.schemas import GraspAnswer, GraspBatchRequest, GraspBatchResponse, GraspRequest
 from service.core.grasp import Deferred
+from service.core.hand.roles import DEFAULT_GRASP_TYPE
 from service.core.solve.quality import QualityParams
 
 router = APIRouter(tags=["grasp"])
@@ -69,12 +70,15 @@ async def grasp(request: Request, state: StateDep) -> Response:
     if body.method == "optimal":
         state.require_kernels()
         hand = resolve_hand(body.hand, state.settings.default_hand)
-        served = state.served(hand)
+        kind = body.grasp_type or DEFAULT_GRASP_TYPE
+        served = state.served(hand, kind)
         quality = served.quality if served is not None else QualityParams()
         model, pose = state.known_hand(hand).model, pose_of(body)
         execution = execution_of(body, model)
         answer = await state.run_heavy(
-            lambda: grasp_optimal(model, served, body.height, body.width, pose, quality, execution)
+            lambda: grasp_optimal(
+                model, served, body.height, body.width, pose, quality, execution, kind
+            )
         )
     else:
         result = table_query(state, body)

@@ -11,10 +11,10 @@ from service.api.deps import SessionDep, StateDep
 from service.api.errors import ApiError, error_responses
 from service.api.placement import place_hand
 from service.api.schemas import HandDetail, HandSummary
-from service.api.served import KnownHand
+from service.api.served import KnownHand, ServedTable
 from service.api.view_schemas import ForwardKinematicsRequest, ForwardKinematicsResponse
 from service.core.hand.model import HandModel
-from service.core.hand.roles import FINGER_ROLES
+from service.core.hand.roles import FINGER_ROLES, GRASP_TYPES
 from service.store import repository
 
 router = APIRouter(prefix="/hands", tags=["hands"])
@@ -40,7 +40,10 @@ def _known(state: StateDep, session: SessionDep, name: str) -> KnownHand:
 
 
 def _active(state: StateDep, name: str) -> int | None:
-    served = state.served(name)
+    return _version(state.served(name))
+
+
+def _version(served: ServedTable | None) -> int | None:
     return None if served is None else served.version
 
 
@@ -61,6 +64,15 @@ def _summary(state: StateDep, name: str, known: KnownHand) -> dict[str, Any]:
         "shipped": known.shipped,
         "default": name == state.settings.default_hand,
         "active_table_version": _active(state, name),
+        "grasp_types": [
+            {
+                "name": kind.name,
+                "roles": list(kind.used_roles),
+                "description": kind.summary,
+                "active_table_version": _version(state.served(name, kind.name)),
+            }
+            for kind in GRASP_TYPES.values()
+        ],
     }
 
 

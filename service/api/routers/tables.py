@@ -27,6 +27,7 @@ def summary(table_set: TableSet, active: bool) -> dict[str, Any]:
     return {
         "version": table_set.version,
         "hand": table_set.hand,
+        "grasp_type": table_set.grasp_type,
         "status": table_set.status,
         "active": active,
         "created_at": table_set.created_at,
@@ -40,7 +41,8 @@ def summary(table_set: TableSet, active: bool) -> dict[str, Any]:
 
 
 def _is_active(session: SessionDep, table_set: TableSet) -> bool:
-    return repository.active_version(session, table_set.hand) == table_set.version
+    active = repository.active_version(session, table_set.hand, table_set.grasp_type)
+    return active == table_set.version
 
 
 @router.get("", response_model=list[TableSetSummary], responses=error_responses(422))
@@ -49,8 +51,8 @@ def list_tables(
     hand: Annotated[str | None, Query(max_length=64, description="only this hand's")] = None,
 ) -> list[dict[str, Any]]:
     sets = repository.list_table_sets(session, hand)
-    active = {h: repository.active_version(session, h) for h in {s.hand for s in sets}}
-    return [summary(s, active[s.hand] == s.version) for s in sets]
+    active = {h: repository.active_versions(session, h) for h in {s.hand for s in sets}}
+    return [summary(s, active[s.hand].get(s.grasp_type) == s.version) for s in sets]
 
 
 @router.get("/{version}", response_model=TableSetDetail, responses=error_responses(404, 422))

@@ -145,7 +145,7 @@ def box_grasps(
             model, row, float(h[k]), float(w[k]), method="table", table_version=table.version,
             region=region, pose=Pose(tuple(rot), tuple(pos)),  # type: ignore[arg-type]
             execution=used, physics=table.region_physics(region, used),
-            postures=Postures.from_rows(posture, layout.joints(row, n)),
+            postures=Postures.from_rows(posture, layout.joints(row, n)), kind=table.grasp_type,
         )  # fmt: skip
         assert not isinstance(answer, Refusal)  # the row is valid
         out.append(
@@ -203,7 +203,7 @@ def _shortfall(
     solved = [k for k in range(h.size) if np.isfinite(rows[k, layout.STATUS])]
     if solved:
         k = max(solved, key=lambda k: (rows[k, layout.QUAL], h[k]))
-        why = invalid_reason(table.model, rows[k].tolist(), float(h[k]))
+        why = invalid_reason(table.model, rows[k].tolist(), float(h[k]), table.grasp_type)
     else:
         k = 0
         why = (

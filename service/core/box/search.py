@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from service.core.hand.arrays import FloatArray
+from service.core.hand.arrays import G_USED, FloatArray
 from service.core.hand.roles import N_FINGERS
 from service.core.kinematics.tree import link_poses, lowest_along
 from service.core.postures.compute import P_PREGRASP, P_WRIST, postures_one
@@ -305,8 +305,8 @@ def _solve_sizes(
         any_valid = True
         half = 0.5 * size[PAIR_ALONG[k // DEPTHS]] + 1e-12
         on_faces[k] = True
-        for f in range(N_FINGERS):
-            if not abs(r[CONT + 3 * f + 1]) <= half:
+        for f in range(N_FINGERS):  # the fingers the grasp type touches the box with
+            if hand.grasp[G_USED + f] == 1 and not abs(r[CONT + 3 * f + 1]) <= half:
                 on_faces[k] = False
     return any_valid, on_faces
 

@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from service.core.hand.roles import N_FINGERS
+from service.core.hand.roles import MAX_ON_FACE, N_FINGERS
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -51,6 +51,13 @@ C_STEP_I = 32  # D_TC-MS min/max, D_TC-TS min/max, D_TS-MS max (step i), 5
 C_WRIST_BASE = 37  # R0: the root link's axes in O at Θ_H-4 = Θ_H-5 = 0
 C_TIP_RANGES = 46  # Θ_F-11 lo, hi, Θ_F-12 lo, hi
 C_SIZE = 50
+# ... and of HandArrays.grasp: the grasp type the arrays are for (roles.GraspType).
+G_OPPOSED = 0  # the finger the thumb opposes
+G_N_ON_FACE = 1  # how many fingers are set on its face
+G_ON_FACE = 2  # which (MAX_ON_FACE), -1 past the count
+G_CENTRED = G_ON_FACE + MAX_ON_FACE  # 1: the thumb faces the pressing fingers' mean
+G_USED = G_CENTRED + 1  # 1 per finger the type uses (N_FINGERS)
+G_SIZE = G_USED + N_FINGERS
 
 
 class KinematicArrays(NamedTuple):
@@ -90,7 +97,7 @@ class HandArrays(NamedTuple):
 
     kin: KinematicArrays  # the joint tree and collision geometry (the one forward kinematics)
     limits: FloatArray  # (n, 2) the joint ranges the solver keeps to (kin.limits: the URDF's)
-    scored: FloatArray  # (n,) 1 for the joints of the four grasping fingers (in Q_hand)
+    scored: FloatArray  # (n,) 1 for the joints of the grasp type's fingers (in Q_hand)
     solved: FloatArray  # (n,) 1 for the joints the solver sets (tested against their ranges)
     rest: FloatArray  # (n,) rest angles: where every joint the solver does not set stays
     fingers: FloatArray  # (fingers, F_SIZE) per-finger geometry, columns F_*
@@ -99,6 +106,7 @@ class HandArrays(NamedTuple):
     flex_table_phi: FloatArray  # (fingers, TABLE_SIZE) matching flexion angle
     thumb_q: IntArray  # (2,) joint-vector index of the reference and the rotation joint
     constants: FloatArray  # (C_SIZE,) thumb, step (i), wrist base and fingertip ranges, C_*
+    grasp: IntArray  # (G_SIZE,) the grasp type's roles, G_*
 
     @property
     def tip_link(self) -> IntArray:  # (fingers,)
@@ -187,3 +195,15 @@ class HandArrays(NamedTuple):
     @property
     def wrist_base(self) -> FloatArray:  # (3, 3)
         return self.constants[C_WRIST_BASE : C_WRIST_BASE + 9].reshape(3, 3)
+
+    @property
+    def opposed(self) -> int:
+        return int(self.grasp[G_OPPOSED])
+
+    @property
+    def on_face(self) -> tuple[int, ...]:
+        return tuple(int(f) for f in self.grasp[G_ON_FACE : G_ON_FACE + self.grasp[G_N_ON_FACE]])
+
+    @property
+    def used(self) -> tuple[int, ...]:  # the fingers of the grasp type, FINGER_ROLES order
+        return tuple(f for f in range(N_FINGERS) if self.grasp[G_USED + f])

@@ -46,6 +46,12 @@ from service.core.hand.arrays import (
     F_TIP_RADIUS,
     F_VEC,
     F_Y0,
+    G_CENTRED,
+    G_N_ON_FACE,
+    G_ON_FACE,
+    G_OPPOSED,
+    G_SIZE,
+    G_USED,
     I_COUNT,
     I_Q,
     I_SIZE,
@@ -53,6 +59,7 @@ from service.core.hand.arrays import (
     MAX_FLEX,
     FloatArray,
     HandArrays,
+    IntArray,
 )
 from service.core.hand.model import (
     FingerSpec,
@@ -63,7 +70,15 @@ from service.core.hand.model import (
     link_names,
     load_hand,
 )
-from service.core.hand.roles import FINGER_ROLES, N_FINGERS, OPPOSED, THUMB, finger_name
+from service.core.hand.roles import (
+    DEFAULT_GRASP_TYPE,
+    FINGER_ROLES,
+    N_FINGERS,
+    THUMB,
+    GraspType,
+    finger_name,
+    grasp_type,
+)
 from service.core.kinematics.rotations import axis_angle_matrix, rpy_matrix
 from service.core.kinematics.tree import kinematics_for, link_poses_of
 
@@ -236,8 +251,22 @@ def _tip_frame(
     return tip_rot.T @ np.column_stack([pad, side, along])
 
 
-def hand_arrays(model: HandModel) -> HandArrays:
-    """Build (and check) the kernels' view of ``model``; ``ValueError`` names what fails."""
+def grasp_row(kind: GraspType) -> IntArray:
+    """HandArrays.grasp for a grasp type (columns G_*)."""
+    row = np.full(G_SIZE, -1, dtype=np.int64)
+    row[G_OPPOSED] = kind.opposed
+    row[G_N_ON_FACE] = len(kind.on_face)
+    row[G_ON_FACE : G_ON_FACE + len(kind.on_face)] = kind.on_face
+    row[G_CENTRED] = int(kind.thumb_centred)
+    row[G_USED : G_USED + N_FINGERS] = [int(f in kind.used) for f in range(N_FINGERS)]
+    return row
+
+
+def hand_arrays(model: HandModel, kind: GraspType | None = None) -> HandArrays:
+    """Build (and check) the kernels' view of ``model`` for a grasp type (default: the
+    paper's); ``ValueError`` names what fails."""
+    kind = kind or grasp_type(DEFAULT_GRASP_TYPE)
+    opposed = kind.opposed
     names = model.actuated_joint_names
     qindex = {n: i for i, n in enumerate(names)}
     links = link_names(model)
@@ -247,6 +276,8 @@ def hand_arrays(model: HandModel) -> HandArrays:
     scored = np.zeros(len(names))
     solved = np.zeros(len(names))
     for finger in model.grasping_fingers:
+        if FINGER_ROLES.index(finger.role) not in kind.used:
+            continue  # held at rest: neither set nor scored
         for name, function in zip(finger.joints, finger.functions, strict=True):
             scored[qindex[name]] = 1.0
             if finger.role == FINGER_ROLES[THUMB] or function == "flexion":
@@ -327,7 +358,7 @@ def hand_arrays(model: HandModel) -> HandArrays:
             continue
         # The opposed finger's distance is measured from P_T-C (step ii), the others' within
         # their flexion plane from their first flexion joint (step vii).
-        if f == OPPOSED:
+        if f == opposed:
             centre = chain.frame.T @ (tc_root - chain.origin)
         else:
             centre = np.array([0.0, chain.y0, 0.0])
@@ -388,6 +419,7 @@ def hand_arrays(model: HandModel) -> HandArrays:
         flex_table_phi=table_phi,
         thumb_q=np.array([qindex[thumb.joints[0]], qindex[thumb.joints[1]]], dtype=np.int64),
         constants=constants,
+        grasp=grasp_row(kind),
     )
     constants[C_STEP_I : C_STEP_I + 5] = _step_i_distances(arrays)
     return arrays
@@ -413,8 +445,9 @@ def _step_i_distances(arrays: HandArrays) -> FloatArray:
     u = rng.random((n, len(thumb)))
     for k, j in enumerate(thumb):
         q[:, j] = lim[j, 0] + u[:, k] * (lim[j, 1] - lim[j, 0])
-    m = arrays.flex_q[OPPOSED, : arrays.flex_count[OPPOSED]]
-    signs = arrays.flex_sign[OPPOSED, : arrays.flex_count[OPPOSED]]
+    opposed = arrays.opposed
+    m = arrays.flex_q[opposed, : arrays.flex_count[opposed]]
+    signs = arrays.flex_sign[opposed, : arrays.flex_count[opposed]]
     bounds = np.sort(signs[:, None] * lim[m], axis=1)
     phi = np.linspace(bounds[:, 0].max(), bounds[:, 1].min(), n)
     for j, s in zip(m, signs, strict=True):
@@ -426,7 +459,7 @@ def _step_i_distances(arrays: HandArrays) -> FloatArray:
         return np.einsum("nij,j->ni", rot[:, k], arrays.tip_centre[f]) + pos[:, k]
 
     thumb_tip = centre(THUMB)
-    opposed_tip = centre(OPPOSED)
+    opposed_tip = centre(opposed)
     d_ms = np.linalg.norm(opposed_tip - arrays.thumb_pos, axis=1)
     d_ts = np.linalg.norm(thumb_tip - arrays.thumb_pos, axis=1)
     d_tm = np.linalg.norm(thumb_tip[:, None, :] - opposed_tip[None, ::64, :], axis=2)
@@ -450,19 +483,19 @@ def with_limit_margin(arrays: HandArrays, margin: float) -> HandArrays:
     return arrays._replace(limits=limits, constants=constants)
 
 
-@lru_cache(maxsize=32)
-def _arrays_for_json(text: str) -> HandArrays:
-    return hand_arrays(HandModel.from_json(text))
+@lru_cache(maxsize=64)
+def _arrays_for_json(text: str, kind: str) -> HandArrays:
+    return hand_arrays(HandModel.from_json(text), grasp_type(kind))
 
 
-def arrays_for_model(model: HandModel) -> HandArrays:
-    """Cached kernels' view of a hand model: on the model object itself (its JSON document,
-    the key for equal models, costs too much to write for every optimal search), and
-    by that document for another object of the same model."""
-    return derived(model, "_kernel_arrays", lambda m: _arrays_for_json(m.to_json()))
+def arrays_for_model(model: HandModel, kind: str = DEFAULT_GRASP_TYPE) -> HandArrays:
+    """Cached kernels' view of a hand model for grasp type ``kind``: on the model object
+    itself (its JSON document, the key for equal models, costs too much to write for every
+    optimal search), and by that document for another object of the same model."""
+    return derived(model, f"_kernel_arrays_{kind}", lambda m: _arrays_for_json(m.to_json(), kind))
 
 
-@lru_cache(maxsize=8)
-def arrays_for(name: str) -> HandArrays:
-    """Cached kernels' view of a shipped hand."""
-    return hand_arrays(load_hand(name))
+@lru_cache(maxsize=16)
+def arrays_for(name: str, kind: str = DEFAULT_GRASP_TYPE) -> HandArrays:
+    """Cached kernels' view of a shipped hand for grasp type ``kind``."""
+    return hand_arrays(load_hand(name), grasp_type(kind))

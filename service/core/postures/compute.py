@@ -54,7 +54,7 @@ from numba import njit
 
 from service.core.hand.canonical import arrays_for_model
 from service.core.hand.model import Execution, HandModel, derived
-from service.core.hand.roles import FINGER_ROLES, N_FINGERS, PRESSING, THUMB
+from service.core.hand.roles import DEFAULT_GRASP_TYPE, FINGER_ROLES, N_FINGERS, THUMB
 from service.core.kinematics.rotations import about_axis
 from service.core.kinematics.tree import (
     FloatArray,
@@ -95,7 +95,8 @@ def postures_row_size(n_joints: int) -> int:
 
 class FingerArrays(NamedTuple):
     """The four grasping fingers (:data:`FINGER_ROLES` order) as the postures kernel reads
-    them; rows are padded with -1 past each finger's count."""
+    them for one grasp type; rows are padded with -1 past each finger's count. A finger the
+    type leaves out neither squeezes nor opens: it stays at rest."""
 
     joints: IntArray  # (fingers, J) joint-vector indices of every joint of the finger, root to tip
     open_q: IntArray  # (fingers, K) its flexion joints
@@ -104,6 +105,7 @@ class FingerArrays(NamedTuple):
     moving_m: IntArray  # (fingers, M) how many of the finger's flexion joints are above each
     boxes: IntArray  # (fingers, Bf) boxes on those links
     box_m: IntArray  # (fingers, Bf) how many of the finger's flexion joints are above each
+    push: FloatArray  # (fingers,) each finger's push along O's x per unit force; 0: unused
 
 
 def _padded(rows: list[list[int]], dtype: Any = np.int64, fill: float = -1) -> Any:
@@ -114,11 +116,12 @@ def _padded(rows: list[list[int]], dtype: Any = np.int64, fill: float = -1) -> A
     return out
 
 
-def build_finger_arrays(model: HandModel) -> FingerArrays:
-    """Derive :class:`FingerArrays` (uncached: use :func:`finger_arrays_for`)."""
+def build_finger_arrays(model: HandModel, kind: str = DEFAULT_GRASP_TYPE) -> FingerArrays:
+    """Derive :class:`FingerArrays` for grasp type ``kind`` (uncached: use
+    :func:`finger_arrays_for`)."""
     kin = kinematics_for(model)
     a = kin.arrays
-    hand = arrays_for_model(model)
+    hand = arrays_for_model(model, kind)
     qindex = {name: i for i, name in enumerate(kin.joints)}
     rot, pos = np.empty((len(kin.links), 3, 3)), np.empty((len(kin.links), 3))
     link_poses(hand.rest, a, rot, pos)
@@ -158,7 +161,16 @@ def build_finger_arrays(model: HandModel) -> FingerArrays:
         moving_m=_padded(moving_m),
         boxes=_padded(boxes),
         box_m=_padded(box_m),
+        push=_pushes(hand.used),
     )
+
+
+def _pushes(used: tuple[int, ...]) -> FloatArray:
+    """Per unit force: each pressing finger pushes −1 along O's x, the thumb balances them."""
+    push = np.zeros(N_FINGERS)
+    for f in used:
+        push[f] = len(used) - 1 if f == THUMB else -1.0
+    return push
 
 
 def _descends(parent: IntArray, link: int, ancestor: int) -> bool:
@@ -168,9 +180,10 @@ def _descends(parent: IntArray, link: int, ancestor: int) -> bool:
     return link == ancestor
 
 
-def finger_arrays_for(model: HandModel) -> FingerArrays:
-    """:class:`FingerArrays`, derived once per model object (:func:`derived`)."""
-    return derived(model, "_posture_fingers", build_finger_arrays)
+def finger_arrays_for(model: HandModel, kind: str = DEFAULT_GRASP_TYPE) -> FingerArrays:
+    """:class:`FingerArrays` for grasp type ``kind``, derived once per model object
+    (:func:`derived`)."""
+    return derived(model, f"_posture_fingers_{kind}", lambda m: build_finger_arrays(m, kind))
 
 
 # ------------------------------------------------------------------------------ kernels
@@ -515,9 +528,10 @@ def _squeeze(
     jac = np.empty((3, joints.shape[1]))
     point = np.empty(3)
     clamped = False
-    n_pushing = float(len(PRESSING))  # the thumb balances them
     for f in range(N_FINGERS):
-        push = n_pushing * force if f == THUMB else -force  # along O's x
+        if fa.push[f] == 0.0:
+            continue  # a finger the grasp type leaves out
+        push = fa.push[f] * force  # along O's x
         for i in range(3):  # the contact point in the root frame: wrᵀ (p − wp)
             point[i] = 0.0
             for r in range(3):
@@ -553,6 +567,8 @@ def _pregrasp(
     boxes = np.empty((fa.boxes.shape[1], 13))
     achieved = np.inf
     for f in range(N_FINGERS):
+        if fa.push[f] == 0.0:
+            continue  # a finger the grasp type leaves out stays at rest
         widest = 0.0
         count: Any = np.int64(0)  # not the literal 0 (see _finger_boxes)
         for i in range(k_flex):
@@ -772,12 +788,13 @@ def grasp_postures(
     height: float,
     width: float,
     execution: Execution,
+    kind: str = DEFAULT_GRASP_TYPE,
 ) -> Postures:
-    """The postures and approach of one solved row (:mod:`~service.core.solve.layout`, as
-    ``GraspTable.solve_one`` and ``service.core.grasp`` produce); ``ValueError`` for an
-    unsolved row."""
+    """The postures and approach of one solved row of grasp type ``kind``
+    (:mod:`~service.core.solve.layout`, as ``GraspTable.solve_one`` and
+    ``service.core.grasp`` produce); ``ValueError`` for an unsolved row."""
     kin = kinematics_for(model)
-    fa = finger_arrays_for(model)
+    fa = finger_arrays_for(model, kind)
     clearance, force, stiffness = execution_values(execution)
     if row[layout.STATUS] != ik.OK:
         raise ValueError("the row holds no solved configuration")
@@ -798,12 +815,13 @@ def many_postures(
     heights: Any,
     widths: Any,
     executions: Execution | Sequence[Execution],
+    kind: str = DEFAULT_GRASP_TYPE,
 ) -> PostureBatch:
-    """:func:`grasp_postures` for rows (N, Q0 + n), sizes (N,) (or scalars) and one
-    execution parameter set for all or one per row, in one compiled call; rows not solved
-    give NaN postures."""
+    """:func:`grasp_postures` for rows (N, Q0 + n) of grasp type ``kind``, sizes (N,) (or
+    scalars) and one execution parameter set for all or one per row, in one compiled call;
+    rows not solved give NaN postures."""
     kin = kinematics_for(model)
-    fa = finger_arrays_for(model)
+    fa = finger_arrays_for(model, kind)
     n = len(kin.joints)
     r = np.ascontiguousarray(rows, dtype=np.float64).reshape(-1, layout.row_size(n))
     h = np.ascontiguousarray(np.broadcast_to(np.asarray(heights, dtype=float), r.shape[:1]))

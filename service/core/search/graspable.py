@@ -6,7 +6,7 @@ import numpy as np
 
 from service.core.hand.canonical import arrays_for_model
 from service.core.hand.model import HandModel
-from service.core.hand.roles import OPPOSED, THUMB, finger_name
+from service.core.hand.roles import THUMB, finger_name
 from service.core.search.optimal import optimal_configurations
 
 # A flat object (5 mm high) across the widths a dexterous hand spans: if the thumb cannot
@@ -24,7 +24,7 @@ def check_graspable(model: HandModel) -> float:
     if not valid.any():
         raise ValueError(
             f"hand {model.name!r}: the {finger_name(THUMB)} cannot oppose the "
-            f"{finger_name(OPPOSED)} at any width from "
+            f"{finger_name(arrays.opposed)} at any width from "
             f"{widths[0]:.3f} m to {widths[-1]:.3f} m (object {PROBE_HEIGHT} m high): no "
             "configuration with every joint within its range reaches both faces"
         )

@@ -7,8 +7,8 @@ import math
 import numpy as np
 from numba import njit
 
-from service.core.hand.arrays import C_STEP_I, F_TIP_RADIUS, FloatArray, HandArrays
-from service.core.hand.roles import OPPOSED, THUMB
+from service.core.hand.arrays import C_STEP_I, F_TIP_RADIUS, G_OPPOSED, FloatArray, HandArrays
+from service.core.hand.roles import THUMB
 from service.core.kinematics.tree import pose_scratch
 from service.core.solve.ik import is_valid
 from service.core.solve.layout import HALLOW, INLIM, Q0, STATUS
@@ -54,7 +54,7 @@ def initial_reference(hand: HandArrays, width: float, out: FloatArray) -> None:
     interpolated between the hand's extreme distances in proportion to D_TS-MS / D_TS-MS max.
     When they do not meet, the point between them on the grasp plane is used.
     """
-    cm = 0.5 * width + hand.fingers[OPPOSED, F_TIP_RADIUS]  # P_M-S at x = +cm
+    cm = 0.5 * width + hand.fingers[hand.grasp[G_OPPOSED], F_TIP_RADIUS]  # P_M-S at x = +cm
     ct = 0.5 * width + hand.fingers[THUMB, F_TIP_RADIUS]  # P_T-S at x = -ct
     d_ms_min, d_ms_max, d_ts_min, d_ts_max, d_tm_max = hand.constants[C_STEP_I : C_STEP_I + 5]
     ratio = (cm + ct) / d_tm_max

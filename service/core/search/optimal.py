@@ -9,6 +9,7 @@ import numpy as np
 
 from service.core.hand.arrays import FloatArray, HandArrays
 from service.core.hand.model import HandModel
+from service.core.hand.roles import DEFAULT_GRASP_TYPE
 from service.core.search.greedy import initial_reference, search_many
 from service.core.solve import layout
 from service.core.solve.configurations import Configurations, as_hand_arrays, check_sizes
@@ -60,9 +61,11 @@ class SearchResult:
     final_step: FloatArray  # (n,) step at which no neighbour improved Q
 
 
-def initial_references(hand: HandModel | HandArrays | str, widths: object) -> FloatArray:
-    """Step (i)'s P_T-C (n, 3) for each width."""
-    arrays = as_hand_arrays(hand)
+def initial_references(
+    hand: HandModel | HandArrays | str, widths: object, kind: str = DEFAULT_GRASP_TYPE
+) -> FloatArray:
+    """Step (i)'s P_T-C (n, 3) of grasp type ``kind`` for each width."""
+    arrays = as_hand_arrays(hand, kind)
     w = np.asarray(widths, dtype=float).ravel()
     out = np.empty((w.size, 3))
     for i, width in enumerate(w):
@@ -77,9 +80,11 @@ def optimal_configurations(
     params: QualityParams | None = None,
     search: SearchParams | None = None,
     starts: object | None = None,
+    kind: str = DEFAULT_GRASP_TYPE,
 ) -> SearchResult:
-    """Steps (i)+(viii) for every object; ``starts`` (n, 3), NaN rows meaning step (i)."""
-    arrays = as_hand_arrays(hand)
+    """Steps (i)+(viii) of grasp type ``kind`` for every object; ``starts`` (n, 3), NaN rows
+    meaning step (i)."""
+    arrays = as_hand_arrays(hand, kind)
     h, w = check_sizes(heights, widths)
     n = h.shape[0]
     s = search or SearchParams()

@@ -9,26 +9,40 @@ import numpy as np
 from service.core.hand.arrays import FloatArray, HandArrays
 from service.core.hand.canonical import arrays_for, arrays_for_model
 from service.core.hand.model import HandModel
-from service.core.hand.roles import N_FINGERS, ON_FACE, OPPOSED, THUMB, finger_name
+from service.core.hand.roles import (
+    DEFAULT_GRASP_TYPE,
+    GRASP_TYPES,
+    N_FINGERS,
+    THUMB,
+    GraspType,
+    finger_name,
+)
 from service.core.solve import ik, layout
 from service.core.solve.quality import QualityParams
 from service.core.solve.steps import solve_many
 
-STATUS_TEXT = {
-    ik.OK: "solved",
-    ik.OPPOSED_UNREACHABLE: f"the {finger_name(OPPOSED)} cannot reach its contact from this "
-    "reference point",
-    ik.NO_WRIST_ORIENTATION: f"no wrist orientation brings the {finger_name(OPPOSED)} onto its "
-    "contact",
-    ik.THUMB_UNREACHABLE: f"the {finger_name(THUMB)} cannot reach its contact",
-    **{
-        status: f"the {finger_name(f)} cannot reach the fingers' face"
-        for f, status in zip(ON_FACE, ik.ON_FACE_UNREACHABLE, strict=True)
-    },
-    ik.BAD_INPUT: "height and width must be finite and positive",
-    ik.PRUNED: "not searched: lower heights of this width were already infeasible",
-    ik.NO_REGION: "no fitted region of the table holds this size",
-}
+
+def status_texts(kind: GraspType) -> dict[int, str]:
+    """What each solver status says for grasp type ``kind`` (its fingers by name)."""
+    return {
+        ik.OK: "solved",
+        ik.OPPOSED_UNREACHABLE: f"the {finger_name(kind.opposed)} cannot reach its contact "
+        "from this reference point",
+        ik.NO_WRIST_ORIENTATION: f"no wrist orientation brings the {finger_name(kind.opposed)} "
+        "onto its contact",
+        ik.THUMB_UNREACHABLE: f"the {finger_name(THUMB)} cannot reach its contact",
+        **{
+            status: f"the {finger_name(f)} cannot reach the fingers' face"
+            for f, status in zip(kind.on_face, ik.ON_FACE_UNREACHABLE, strict=False)
+        },
+        ik.BAD_INPUT: "height and width must be finite and positive",
+        ik.PRUNED: "not searched: lower heights of this width were already infeasible",
+        ik.NO_REGION: "no fitted region of the table holds this size",
+    }
+
+
+STATUS_TEXTS = {name: status_texts(kind) for name, kind in GRASP_TYPES.items()}
+STATUS_TEXT = STATUS_TEXTS[DEFAULT_GRASP_TYPE]
 
 
 @dataclass(frozen=True)
@@ -109,12 +123,16 @@ class Configurations:
         return np.asarray(valid, dtype=bool)
 
 
-def as_hand_arrays(hand: HandModel | HandArrays | str) -> HandArrays:
+def as_hand_arrays(
+    hand: HandModel | HandArrays | str, kind: str = DEFAULT_GRASP_TYPE
+) -> HandArrays:
+    """The kernels' arrays of a hand (a model, a shipped hand's name, or the arrays
+    themselves, which carry their grasp type) for grasp type ``kind``."""
     if isinstance(hand, HandArrays):
         return hand
     if isinstance(hand, str):
-        return arrays_for(hand)
-    return arrays_for_model(hand)
+        return arrays_for(hand, kind)
+    return arrays_for_model(hand, kind)
 
 
 def check_sizes(heights: object, widths: object) -> tuple[FloatArray, FloatArray]:
@@ -129,9 +147,11 @@ def solve_configurations(
     widths: object,
     reference_points: object,
     params: QualityParams | None = None,
+    kind: str = DEFAULT_GRASP_TYPE,
 ) -> Configurations:
-    """Steps (ii)–(vii) for each object (height, width) with its P_T-C (n, 3) in O."""
-    arrays = as_hand_arrays(hand)
+    """Steps (ii)–(vii) of grasp type ``kind`` for each object (height, width) with its
+    P_T-C (n, 3) in O."""
+    arrays = as_hand_arrays(hand, kind)
     h, w = check_sizes(heights, widths)
     tc = np.ascontiguousarray(np.asarray(reference_points, dtype=float).reshape(-1, 3))
     if tc.shape[0] != h.shape[0]:

@@ -16,6 +16,11 @@ from service.core.hand.arrays import (
     F_TIP_CENTRE,
     F_TIP_FRAME,
     F_TIP_RADIUS,
+    G_CENTRED,
+    G_N_ON_FACE,
+    G_ON_FACE,
+    G_OPPOSED,
+    G_USED,
     I_COUNT,
     I_Q,
     I_TIP,
@@ -23,7 +28,7 @@ from service.core.hand.arrays import (
     FloatArray,
     HandArrays,
 )
-from service.core.hand.roles import N_FINGERS, ON_FACE, OPPOSED, THUMB
+from service.core.hand.roles import N_FINGERS, THUMB
 from service.core.kinematics.allowed_height import allowed_height
 from service.core.kinematics.tree import link_poses, pose_scratch
 from service.core.solve.ik import (
@@ -99,26 +104,27 @@ def solve_one(
     base = hand.constants[C_WRIST_BASE : C_WRIST_BASE + 9]
     q = out[Q0 : Q0 + hand.limits.shape[0]]
     q[:] = hand.rest
-    # (ii) middle finger: abduction at rest, equal flexion matching |P_M-S - P_T-C|
+    # (ii) the opposed finger: abduction at rest, equal flexion matching |P_M-S - P_T-C|
+    opposed = hand.grasp[G_OPPOSED]
     v = np.empty(3)
-    v[0] = 0.5 * width + radius[OPPOSED] - tc[0]
+    v[0] = 0.5 * width + radius[opposed] - tc[0]
     v[1] = -tc[1]
     v[2] = -tc[2]
-    ok, phi = flex_from_distance(hand, OPPOSED, math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2))
+    ok, phi = flex_from_distance(hand, opposed, math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2))
     if not ok:
         _fail(out, OPPOSED_UNREACHABLE)
         return 0.0
     set_flexion(
-        hand.finger_index[OPPOSED, I_Q : I_Q + MAX_FLEX],
-        hand.fingers[OPPOSED, F_SIGN : F_SIGN + MAX_FLEX],
-        hand.finger_index[OPPOSED, I_COUNT],
+        hand.finger_index[opposed, I_Q : I_Q + MAX_FLEX],
+        hand.fingers[opposed, F_SIGN : F_SIGN + MAX_FLEX],
+        hand.finger_index[opposed, I_COUNT],
         phi,
         phi,
         q,
     )
     # P_M-S in the root frame straight from the equal-flexion sum (no full FK needed yet)
     p_ms = np.empty(3)
-    flex_point(hand, OPPOSED, phi, p_ms)
+    flex_point(hand, opposed, phi, p_ms)
     d_palm = np.empty(3)
     for i in range(3):
         d_palm[i] = p_ms[i] - tc_root[i]
@@ -139,10 +145,20 @@ def solve_one(
     out[WANG] = th4
     out[WANG + 1] = th5
     out[WANG + 2] = 0.0
+    # (vii) the fingers beside the opposed one, on its face. It needs only the wrist, so a
+    # type whose thumb faces the pressing fingers' mean sets them before the thumb.
+    centred = hand.grasp[G_CENTRED] == 1
+    thumb_y = 0.0
+    if centred:
+        status = _on_face(hand, width, radius, wr, wp, q)
+        if status != OK:
+            _fail(out, status)
+            return 0.0
+        thumb_y = _pressing_mean_y(hand, q, wr, wp, rot, pos)
     # (iv) thumb: target in the reference joint's origin frame
     t_obj = np.empty(3)
     t_obj[0] = -(0.5 * width + radius[THUMB]) - wp[0]
-    t_obj[1] = -wp[1]
+    t_obj[1] = thumb_y - wp[1]
     t_obj[2] = -wp[2]
     t_joint = np.zeros(3)
     for i in range(3):
@@ -153,14 +169,50 @@ def solve_one(
     if not thumb_ik(hand, t_joint, decay[0], q):
         _fail(out, THUMB_UNREACHABLE)
         return 0.0
-    # (vii) the fingers beside the opposed one, on its face
-    for k in range(len(ON_FACE)):
-        f = ON_FACE[k]
-        if not finger_on_face(hand, f, 0.5 * width + radius[f], wr, wp, q):
-            _fail(out, ON_FACE_UNREACHABLE[k])
+    if not centred:
+        status = _on_face(hand, width, radius, wr, wp, q)
+        if status != OK:
+            _fail(out, status)
             return 0.0
     link_poses(q, hand.kin, rot, pos)
     return _score(height, width, hand, decay, out, rot, pos, wr, wp)
+
+
+@njit(cache=True, nogil=True)
+def _on_face(
+    hand: HandArrays, width: float, radius: FloatArray, wr: FloatArray, wp: FloatArray,
+    q: FloatArray,
+) -> int:  # fmt: skip
+    """Step (vii) for each finger the grasp type sets on the opposed finger's face: OK, or
+    the status of the first that cannot reach it."""
+    for k in range(hand.grasp[G_N_ON_FACE]):
+        f = hand.grasp[G_ON_FACE + k]
+        if not finger_on_face(hand, f, 0.5 * width + radius[f], wr, wp, q):
+            return ON_FACE_UNREACHABLE[k]
+    return OK
+
+
+@njit(cache=True, nogil=True)
+def _pressing_mean_y(
+    hand: HandArrays, q: FloatArray, wr: FloatArray, wp: FloatArray, rot: FloatArray,
+    pos: FloatArray,
+) -> float:  # fmt: skip
+    """The mean y in O of the pressing fingers' tip centres (the opposed one's is 0)."""
+    link_poses(q, hand.kin, rot, pos)
+    total = 0.0
+    n = hand.grasp[G_N_ON_FACE]
+    for k in range(n):
+        f = hand.grasp[G_ON_FACE + k]
+        link = hand.finger_index[f, I_TIP]
+        centre = hand.fingers[f, F_TIP_CENTRE : F_TIP_CENTRE + 3]
+        y = wp[1]
+        for i in range(3):
+            c_palm = pos[link, i]
+            for j in range(3):
+                c_palm += rot[link, i, j] * centre[j]
+            y += wr[1, i] * c_palm
+        total += y
+    return total / (n + 1)
 
 
 @njit(cache=True, nogil=True)
@@ -205,12 +257,14 @@ def _score(
         th12 = math.asin(min(1.0, max(-1.0, n[1])))
         out[TANG + 2 * f] = th11
         out[TANG + 2 * f + 1] = th12
+        used = hand.grasp[G_USED + f] == 1  # a finger the type leaves out is not scored
         for i, angle in ((0, th11), (1, th12)):
             lo = hand.constants[C_TIP_RANGES + 2 * i]
             hi = hand.constants[C_TIP_RANGES + 2 * i + 1]
-            q_tips *= tip_quality(angle, lo, hi, decay[1])
-            if angle < lo - LIMIT_TOL or angle > hi + LIMIT_TOL:
-                inside = False
+            if used:
+                q_tips *= tip_quality(angle, lo, hi, decay[1])
+                if angle < lo - LIMIT_TOL or angle > hi + LIMIT_TOL:
+                    inside = False
         centre = row[F_TIP_CENTRE : F_TIP_CENTRE + 3]
         for i in range(3):
             c_palm = pos[k, i]

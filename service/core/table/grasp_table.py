@@ -20,6 +20,7 @@ from service.core.answer import PhysicsSummary
 from service.core.hand.arrays import FloatArray, HandArrays
 from service.core.hand.canonical import arrays_for_model
 from service.core.hand.model import Execution, HandModel
+from service.core.hand.roles import DEFAULT_GRASP_TYPE
 from service.core.kinematics.tree import kinematics_for
 from service.core.postures.compute import (
     execution_values,
@@ -71,6 +72,7 @@ class GraspTable:
     quality: dict[str, float]
     # the build's MuJoCo checks (offline/physics.py summary; None: the set was not checked)
     physics: dict[str, Any] | None = field(default=None, repr=False, compare=False)
+    grasp_type: str = DEFAULT_GRASP_TYPE  # the set's grasp type (service.core.hand.roles)
     hand_arrays: HandArrays = field(init=False, repr=False, compare=False)
     physics_regions: dict[int, PhysicsSummary] = field(init=False, repr=False, compare=False)
     physics_execution: Execution | None = field(init=False, repr=False, compare=False)
@@ -113,7 +115,7 @@ class GraspTable:
             raster=raster,
         )
         object.__setattr__(self, "arrays", arrays)
-        object.__setattr__(self, "hand_arrays", arrays_for_model(self.model))
+        object.__setattr__(self, "hand_arrays", arrays_for_model(self.model, self.grasp_type))
         object.__setattr__(self, "decay", QualityParams.from_dict(self.quality).as_array())
         # What every answer quotes of the physics, read out of the summary once.
         checked = (self.physics or {}).get("execution")
@@ -161,6 +163,7 @@ class GraspTable:
             domain=table_set.domain,
             quality=params["quality"],
             physics=getattr(table_set, "physics", None),
+            grasp_type=params.get("grasp_type", DEFAULT_GRASP_TYPE),
         )
 
     def region_physics(
@@ -224,7 +227,7 @@ class GraspTable:
             self.hand_arrays,
             self.decay,  # type: ignore[attr-defined]
             kinematics_for(self.model).arrays,
-            finger_arrays_for(self.model),
+            finger_arrays_for(self.model, self.grasp_type),
         )
 
     def answer_one(self, height: float, width: float, execution: Execution) -> TablePath:

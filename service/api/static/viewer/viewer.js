@@ -222,6 +222,7 @@ const fixed = (x, digits) => (x === null || x === undefined ? "—" : x.toFixed(
 function answerFacts(answer) {
   const physics = answer.physics;
   return [
+    ["grasp type", `${answer.grasp_type} (${answer.roles.join(", ")})`],
     ["Q", fixed(answer.quality.q, 4)],
     ["allowed height", mm(answer.allowed_height)],
     ["region", answer.region === null ? "—" : String(answer.region)],
@@ -281,9 +282,9 @@ async function showSize(sequence) {
   clear(supportGroup);
   drawObject(height, width, 0.03, pose);
   const { hand, detail } = state;  // the hand of this drawing, whatever is chosen meanwhile
-  const answer = await api("grasp", {
-    height, width, hand, method: $("method").value, object_pose: pose,
-  });
+  const body = { height, width, hand, method: $("method").value, object_pose: pose };
+  if (graspType()) body.grasp_type = graspType();
+  const answer = await api("grasp", body);
   if (sequence !== state.sequence) return false;
   const placement = await placeHand(hand, answer, $("posture").value);
   if (sequence !== state.sequence) return false;
@@ -293,6 +294,18 @@ async function showSize(sequence) {
   setMessage(`${answer.valid ? "Grasp" : "Best (not valid) grasp"} for ${mm(height)} × ${mm(width)}`);
   showFacts(answerFacts(answer));
   return true;
+}
+
+function graspType() {
+  // "" asks the service's default order (planar, tripod, pinch: the first that takes it)
+  return $("grasp-type").value;
+}
+
+function mapVersion(detail) {
+  // the chosen type's active table set (the default order's first, planar, for the map)
+  const kind = graspType() || "planar";
+  const entry = (detail.grasp_types ?? []).find((t) => t.name === kind);
+  return entry ? entry.active_table_version : detail.active_table_version;
 }
 
 function supportOf() {
@@ -307,6 +320,7 @@ async function showBox(sequence) {
   const { hand, detail } = state;
   const body = { box: { size, pose }, hand };
   if (support) body.support = support;
+  if (graspType()) body.grasp_type = graspType();
   const result = await api("grasp/box", body);
   if (sequence !== state.sequence) return false;
   const select = $("candidate");
@@ -316,7 +330,7 @@ async function showBox(sequence) {
   if (sequence !== state.sequence) return false;
   select.replaceChildren(...result.candidates.map((c) => {
     const option = document.createElement("option");
-    option.textContent = `#${c.rank}: width along ${c.box_axes.width}, palm on ${c.box_axes.approach_face}, Q ${c.q.toFixed(3)}`;
+    option.textContent = `#${c.rank} ${c.grasp_type}: width along ${c.box_axes.width}, palm on ${c.box_axes.approach_face}, Q ${c.q.toFixed(3)}`;
     return option;
   }));
   select.selectedIndex = chosen;
@@ -559,7 +573,7 @@ function pickFromMap(event) {
 async function loadMap(version, handSequence) {
   const note = $("map-note");
   if (version === null) {
-    note.textContent = "No table set is served for this hand: see GET /hands/{name}.";
+    note.textContent = "No table set of this grasp type is served for this hand: see GET /hands/{name}.";
     return;
   }
   note.textContent = `Loading table set ${version}…`;
@@ -591,7 +605,7 @@ async function selectHand(name) {
   state.detail = detail;
   state.map = null;
   drawMap();
-  await Promise.all([loadMap(detail.active_table_version, handSequence), update()]);
+  await Promise.all([loadMap(mapVersion(detail), handSequence), update()]);
 }
 
 async function start() {
@@ -614,7 +628,7 @@ async function start() {
     return;
   }
   select.value = chosen;
-  for (const key of ["height", "width", "sx", "sy", "sz", "pz", "mode"]) {
+  for (const key of ["height", "width", "sx", "sy", "sz", "pz", "mode", "grasp-type"]) {
     if (params.has(key)) $(key).value = params.get(key);
   }
   select.addEventListener("change", () => selectHand(select.value).catch((error) => {
@@ -637,6 +651,9 @@ async function start() {
     render();
   });
   $("map-mode").addEventListener("change", drawMap);
+  $("grasp-type").addEventListener("change", () => selectHand(state.hand).catch((error) => {
+    setMessage(`Grasp type ${graspType()}: ${error.message}`, true);
+  }));
   $("map").addEventListener("click", pickFromMap);
   await selectHand(chosen);
 }
