@@ -29,6 +29,7 @@ NO_RECORD_HELP = "do not write the figures into docs/performance.md"
 
 SECTIONS = {  # section: what its script measures
     "bench_box": "ranked grasps of a box against one table answer",
+    "bench_box_types": "boxes on a table answered per grasp type, and their first grasps held",
     "bench_build": "build cost against grid size",
     "bench_cancel": "how fast a cancel ends a real build, and what is left",
     "bench_core": "configurations, optimal searches and the table path, in process",

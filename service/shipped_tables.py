@@ -54,8 +54,9 @@ def _code_of(path: Path) -> str:
     return ast.unparse(tree)
 
 
-# Compiles kernels, computes nothing a table holds: edits to it need no new shipped sets.
-NOT_BUILD_SOURCES = ("service/core/warmup.py",)
+# Compute nothing a table holds, so edits to them need no new shipped sets: the warm-up
+# compiles kernels; the box search reads tables (a build never calls it).
+NOT_BUILD_SOURCES = ("service/core/warmup.py", "service/core/box/")
 
 
 def build_files() -> list[Path]:
@@ -63,7 +64,11 @@ def build_files() -> list[Path]:
     for entry in BUILD_SOURCES:
         path = ROOT / entry
         files.extend(sorted(path.rglob("*.py")) if path.is_dir() else [path])
-    return [f for f in files if f.relative_to(ROOT).as_posix() not in NOT_BUILD_SOURCES]
+    return [f for f in files if not _left_out(f.relative_to(ROOT).as_posix())]
+
+
+def _left_out(name: str) -> bool:
+    return any(name == s or (s.endswith("/") and name.startswith(s)) for s in NOT_BUILD_SOURCES)
 
 
 @lru_cache(maxsize=1)

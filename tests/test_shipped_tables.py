@@ -150,3 +150,25 @@ def test_a_shipped_set_made_by_other_code_is_not_imported_and_the_server_says_wh
         assert client.get("/tables").json() == []
         assert client.get("/readyz").status_code == 503
     assert any("other code" in str(getattr(r, "reason", "")) for r in caplog.records)
+
+
+def test_a_build_never_calls_the_box_search_which_the_digest_leaves_out(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from offline.build import run_build
+    from offline.grid import GridSpec
+    from service.core import grasp
+    from service.core.box import grasps, search
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a build called the box search")
+
+    for module, name in ((search, "box_search"), (grasps, "box_search"),
+                         (grasps, "box_grasps"), (grasp, "box_grasps")):  # fmt: skip
+        monkeypatch.setattr(module, name, refuse)
+    grid = GridSpec(0.02, 0.04, 0.01, 0.03, 0.05, 0.01)
+    params = BuildParams(grid=grid, workers=1, off_grid_samples=5, physics_samples=1)
+    run_build(params, f"sqlite:///{tmp_path / 'a.db'}")
+    names = [f.relative_to(shipped_tables.ROOT).as_posix() for f in shipped_tables.build_files()]
+    assert "service/core/solve/steps.py" in names
+    assert not [n for n in names if n.startswith("service/core/box/")]

@@ -199,6 +199,11 @@ class BoxCandidate(TypedDict):
     support_clearance: Annotated[
         float | None, Field(description="m, the hand's least height above the support plane")
     ]
+    slide: Annotated[
+        float,
+        Field(description="m along the fingers' line from the face's middle: a grasp slid "
+              "away from the support plane that would cross it centred"),
+    ]  # fmt: skip
     answer: GraspAnswer
 
 

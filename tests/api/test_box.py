@@ -53,20 +53,24 @@ def _lowest(poses: dict[str, Any], normal: np.ndarray) -> float:
     return min(low, float((centres @ normal - RADII).min()))
 
 
-def _check_candidate(c: dict[str, Any], box: dict[str, Any], support: dict[str, Any] | None):
+def check_candidate(c: dict[str, Any], box: dict[str, Any], support: dict[str, Any] | None):
+    """Through the URDF: the grasp type's fingertips on the candidate's faces, the grasp
+    plane at its depth, and no hand part through the support in the grasp and pre-grasp
+    postures at both ends of the approach."""
     answer = c["answer"]
     names = answer["joints"]["name"]
     size = np.array(box["size"])
     box_pose = _pose(box["pose"]["position"], box["pose"]["orientation"])
     poses = _hand_in_world(answer["wrist"], names, answer["postures"]["grasp"]["position"])
-    centres = reference.tip_centres(MODEL, poses)  # world, thumb index middle ring
+    used = [f for f, role in enumerate(FINGER_ROLES) if role in answer["roles"]]
+    centres = reference.tip_centres(MODEL, poses)[used]  # world, the grasp type's fingers
     in_box = (centres - box_pose[:3, 3]) @ box_pose[:3, :3]
     i = AXIS[c["box_axes"]["width"]]
     thumb_sign = 1.0 if c["box_axes"]["thumb_face"][0] == "+" else -1.0
     assert c["box_axes"]["thumb_face"][1] == c["box_axes"]["width"]
-    sides = np.array([thumb_sign if role == "thumb" else -thumb_sign for role in FINGER_ROLES])
+    sides = np.array([thumb_sign if FINGER_ROLES[f] == "thumb" else -thumb_sign for f in used])
     # each sphere touches its face from outside: the centre a radius beyond it
-    np.testing.assert_allclose(in_box[:, i], sides * (size[i] / 2 + RADII), atol=TOL)
+    np.testing.assert_allclose(in_box[:, i], sides * (size[i] / 2 + RADII[used]), atol=TOL)
     contacts = in_box.copy()
     contacts[:, i] = sides * size[i] / 2
     for other in {0, 1, 2} - {i}:  # the contact point inside the face's rectangle
@@ -87,6 +91,31 @@ def _check_candidate(c: dict[str, Any], box: dict[str, Any], support: dict[str, 
         ]
         assert min(lows) >= offset - TOL
         assert min(lows) - offset == pytest.approx(c["support_clearance"], abs=TOL)
+
+
+def _keeps_edge_margin(c: dict[str, Any], box: dict[str, Any]) -> bool:
+    """The ranking's first key, from the URDF: every contact of the candidate, centred on
+    its face (its slide along the fingers' line undone), a fingertip radius inside the
+    face's edges."""
+    answer = c["answer"]
+    size = np.array(box["size"])
+    box_pose = _pose(box["pose"]["position"], box["pose"]["orientation"])
+    poses = _hand_in_world(answer["wrist"], answer["joints"]["name"],
+                           answer["postures"]["grasp"]["position"])  # fmt: skip
+    centres = reference.tip_centres(MODEL, poses)
+    in_box = (centres - box_pose[:3, 3]) @ box_pose[:3, :3]
+    i, j = AXIS[c["box_axes"]["width"]], AXIS[c["box_axes"]["approach_face"][1]]
+    k = 3 - i - j
+    thumb_sign = 1.0 if c["box_axes"]["thumb_face"][0] == "+" else -1.0
+    approach_sign = 1.0 if c["box_axes"]["approach_face"][0] == "+" else -1.0
+    o_y = np.cross(approach_sign * np.eye(3)[j], -thumb_sign * np.eye(3)[i])  # O's y, box frame
+    for f, role in enumerate(FINGER_ROLES):
+        if role in answer["roles"]:
+            along = in_box[f, k] - c["slide"] * o_y[k]
+            margin = min(size[j] / 2 - abs(in_box[f, j]), size[k] / 2 - abs(along))
+            if margin < RADII[f] - TOL:
+                return False
+    return True
 
 
 def _random_box(rng: np.random.Generator) -> dict[str, Any]:
@@ -141,25 +170,29 @@ def test_random_boxes_give_grasps_on_their_faces_above_the_support(
         assert r.status_code == 200, r.json()
         result = r.json()
         assert result["count"] == len(result["candidates"]) >= 1
-        qs = [c["q"] for c in result["candidates"]]
-        assert all(a >= b - 1e-3 for a, b in itertools.pairwise(qs))  # ranked by Q
+        ranks = [(_keeps_edge_margin(c, box), c["q"]) for c in result["candidates"]]
+        # ranked by the contacts' edge margin, then Q
+        assert all(a[0] > b[0] or (a[0] == b[0] and a[1] >= b[1] - 1e-3)
+                   for a, b in itertools.pairwise(ranks))  # fmt: skip
         ways = [(c["box_axes"]["width"], c["box_axes"]["approach_face"][1])
                 for c in result["candidates"]]  # fmt: skip
         assert len(set(ways)) == len(ways)  # deduplicated: one per way of taking the box
         for c in result["candidates"]:
             assert c["answer"]["wrist"]["frame"] == "world" and c["answer"]["valid"]
-            _check_candidate(c, box, support)
+            check_candidate(c, box, support)
         answered += 1
     assert answered >= 8
 
 
 def test_candidates_are_ranked_and_are_the_tables_own_answers(shared_client: TestClient) -> None:
     """Every candidate is the table's answer for its (depth, width), as ``POST /grasp`` gives
-    it, and the candidates come by Q (to 1e-3), then depth, then support clearance."""
+    it, and the candidates come by the contacts' edge margin, then Q (to 1e-3), then depth,
+    then support clearance."""
     seen = 0
     for body, candidates in _every_variant(shared_client, seed=3, count=24):
         for a, b in itertools.pairwise(candidates):
-            qa, qb = round(a["q"] / 1e-3), round(b["q"] / 1e-3)
+            qa = (_keeps_edge_margin(a, body["box"]), round(a["q"] / 1e-3))
+            qb = (_keeps_edge_margin(b, body["box"]), round(b["q"] / 1e-3))
             assert qa >= qb
             if qa == qb:
                 assert a["depth"] >= b["depth"]
@@ -235,7 +268,7 @@ def test_a_box_on_a_table_is_never_taken_through_the_table(shared_client: TestCl
     assert "-z" not in faces  # from below means through the table
     assert "-z" in {c["box_axes"]["approach_face"] for c in free["candidates"]}
     for c in held.json()["candidates"]:
-        _check_candidate(c, box, {"normal": [0, 0, 1.0], "offset": 0.0})
+        check_candidate(c, box, {"normal": [0, 0, 1.0], "offset": 0.0})
     dedupe = shared_client.post("/grasp/box", json={"box": box, "support": support,
                                                     "max_candidates": 24}).json()  # fmt: skip
     assert 1 <= dedupe["count"] <= held.json()["count"]

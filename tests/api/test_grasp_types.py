@@ -18,6 +18,7 @@ from offline.grid import GridSpec
 from service.core.hand.model import load_hand
 from tests.api.conftest import copy_store, make_settings, serve
 from tests.api.minibuild import HAND, build_params
+from tests.api.test_box import check_candidate
 from tests.core import reference
 from tests.core.urdf_fk import shipped_kinematics
 
@@ -146,3 +147,20 @@ def test_a_small_cube_on_a_table_is_taken_by_a_pinch_on_its_faces(client: TestCl
             assert np.abs(local).max() == pytest.approx(half + MODEL.tip(role).radius, abs=TOL)
             assert (np.sort(np.abs(local))[:2] <= half + TOL).all()
         assert candidate["support_clearance"] >= 0.0
+        check_candidate(candidate, cube["box"], ON_TABLE)
+
+
+def test_a_grasp_through_the_table_centred_is_slid_along_the_face_and_answered(
+    client: TestClient,
+) -> None:
+    """A side pinch of a 45 mm cube on a table: centred on the face, the fingers beside the
+    index go through the table; slid along the fingers' line they clear it."""
+    cube = {"box": _box([0.045] * 3), "support": ON_TABLE, "grasp_type": "pinch",
+            "max_candidates": 24, "symmetric": "all"}  # fmt: skip
+    r = client.post("/grasp/box", json=cube)
+    assert r.status_code == 200, r.text
+    candidates = r.json()["candidates"]
+    slid = [c for c in candidates if abs(c["slide"]) > 1e-6]
+    assert slid and any(c["box_axes"]["approach_face"][1] != "z" for c in slid)  # side grasps
+    for c in candidates:
+        check_candidate(c, cube["box"], ON_TABLE)  # on the faces, above the table

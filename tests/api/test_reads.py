@@ -176,6 +176,25 @@ def test_build_hands_from_the_environment(
     assert s.build_order() == ["leap_right", *(h for h in hands if h != "leap_right")]
 
 
+def test_every_grasp_type_of_every_build_hand_is_planned_after_the_default_planar_set(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setenv("GRASP_BUILD_HANDS", "leap_right")
+    s = Settings()
+    assert s.build_types == ["planar", "tripod", "pinch"]
+    assert s.build_plan() == [
+        ("allegro_right", "tripod"), ("allegro_right", "pinch"),
+        ("leap_right", "planar"), ("leap_right", "tripod"), ("leap_right", "pinch"),
+    ]  # fmt: skip
+    monkeypatch.setenv("GRASP_BUILD_TYPES", "pinch,planar")
+    assert Settings().build_plan() == [
+        ("allegro_right", "pinch"), ("leap_right", "planar"), ("leap_right", "pinch"),
+    ]  # fmt: skip
+    monkeypatch.setenv("GRASP_BUILD_TYPES", "power")
+    with pytest.raises(ValueError, match="build_types"):
+        Settings()
+
+
 def test_logs_are_json_lines() -> None:
     record = logging.LogRecord("service.jobs", logging.INFO, __file__, 1, "build %s", ("x",), None)
     record.job = "abc"

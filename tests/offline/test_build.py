@@ -326,3 +326,25 @@ def test_bad_physics_options_are_refused_before_any_build(option, value, words, 
     )
     assert done.returncode == 2 and option in done.stderr and words in done.stderr
     assert not (tmp_path / "none.db").exists()
+
+
+def test_a_build_by_hand_without_a_type_publishes_a_set_of_every_type(tmp_path: Path) -> None:
+    url = f"sqlite:///{tmp_path / 'types.db'}"
+    done = subprocess.run(
+        [sys.executable, "-m", "offline", "build", "--database-url", url, "--resolution",
+         "0.01", "--height-min", "0.02", "--height-max", "0.04", "--width-min", "0.03",
+         "--width-max", "0.05", "--workers", "1", "--off-grid-samples", "5",
+         "--physics-samples", "1"],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    factory = db.make_session_factory(db.make_engine(url))
+    with factory() as session:
+        sets = repository.list_table_sets(session, "allegro_right")
+        assert [(s.grasp_type, s.status) for s in sets] == [
+            ("planar", "ready"),
+            ("tripod", "ready"),
+            ("pinch", "ready"),
+        ]
+        active = repository.active_versions(session, "allegro_right")
+        assert active == {s.grasp_type: s.version for s in sets}

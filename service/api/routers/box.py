@@ -93,6 +93,7 @@ def _ranked(ranked: list[tuple[GraspTable, BoxGrasp]], n_types: int) -> dict[str
                 "width": c.width,
                 "q": c.answer.q,
                 "support_clearance": c.support_clearance,
+                "slide": c.slide,
                 "answer": c.answer,
             }
             for rank, (table, c) in enumerate(ranked, start=1)

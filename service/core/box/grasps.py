@@ -13,19 +13,23 @@ below it. For a box that leaves these choices:
 Every (depth, width) is looked up and solved in one compiled pass over the table
 (:mod:`service.core.box.search`, the whole search in one call; the surfaces' rows: a size
 they miss is skipped rather than climbed, its frame's other depths remain).
-Dropped: frames whose fingertips fall beyond the box's edges along its third axis (O's y), and
-those whose hand crosses the support plane in the grasp posture or in the pre-grasp posture
-anywhere on the approach (checked at both ends of the straight approach, where the distance to
-a plane is extreme). Ranking: Q (to 1e-3), then the deeper grasp (more of the box in the hand),
-then the larger clearance above the support plane, then the enumeration order; one depth per
-frame. Without a support plane only the answered candidates' postures are computed; with one,
-the clearances are evaluated in rank order, one group of equal (Q, depth) at a time and only
-for frames (or symmetry classes) still without a grasp, until enough candidates pass; a
-candidate's grasp posture first, its pre-grasp (and postures) only where that clears the
-plane. The box's 180° symmetries map the four sign choices of one (width axis, approach axis)
-onto each other (the same Q, mirrored hands): ``dedupe`` keeps the best; clearances are
-compared on a grid of ``box.search.CLEARANCE_TIE``, so that round-off does not pick between
-mirror images.
+Dropped: frames whose fingertips (the grasp type's) fall beyond the box's edges along its
+third axis (O's y), and those whose hand crosses the support plane in the grasp posture or in
+the pre-grasp posture anywhere on the approach (checked at both ends of the straight approach,
+where the distance to a plane is extreme), centred on the face or slid along O's y away from the
+plane as far as the contacts stay on the face (a fingertip radius from its edges where they
+can). Ranking, a robustness order: first whether every contact keeps a fingertip radius from
+its face's edges (the grasp plane that far below the approached face and above the box's far
+edge, the contacts that far inside along O's y: a contact at an edge rolls off it), then Q (to
+1e-3), then the deeper grasp (more of the box in the hand), then the larger clearance above the
+support plane, then the enumeration order; one depth per frame. Without a support plane only
+the answered candidates' postures are computed; with one, the clearances are evaluated in rank
+order, one group of equal (rank, depth) at a time and only for frames (or symmetry classes)
+still without a grasp, until enough candidates pass; a candidate's grasp posture first, its
+pre-grasp (and postures) only where that clears the plane. The box's 180° symmetries map the
+four sign choices of one (width axis, approach axis) onto each other (the same Q, mirrored
+hands): ``dedupe`` keeps the best; clearances are compared on a grid of
+``box.search.CLEARANCE_TIE``, so that round-off does not pick between mirror images.
 """
 
 from __future__ import annotations
@@ -85,6 +89,7 @@ class BoxGrasp:
     depth: float  # m from the approached face to the grasp plane (the paper's height)
     width: float
     support_clearance: float | None  # m, the hand's least distance above the support plane
+    slide: float  # m along the fingers' line (O's y) from the face's middle
     answer: GraspAnswer
 
 
@@ -118,24 +123,25 @@ def box_grasps(
     clearance, force, stiffness = execution_values(used)
     h0, h1, _ = table.grid["height"]
     plane = (np.zeros(3), 0.0) if support is None else (support.normal, support.offset)
-    status, h, w, codes, rows, ks, frames, gaps, posture_rows, world_rot, world_pos, best = (
-        box_search(
-            table.packed, np.ascontiguousarray(box.size, dtype=float),
-            np.ascontiguousarray(box.rot, dtype=float),
-            np.ascontiguousarray(box.centre, dtype=float), float(h0), float(h1),
-            float(min_below), support is not None,
-            np.ascontiguousarray(plane[0], dtype=float), float(plane[1]),
-            min(int(max_candidates), len(FRAMES)),  # never more grasps than frames
-            bool(dedupe), clearance, force, stiffness,
-        )
+    found = box_search(
+        table.packed, np.ascontiguousarray(box.size, dtype=float),
+        np.ascontiguousarray(box.rot, dtype=float),
+        np.ascontiguousarray(box.centre, dtype=float), float(h0), float(h1),
+        float(min_below), support is not None,
+        np.ascontiguousarray(plane[0], dtype=float), float(plane[1]),
+        min(int(max_candidates), len(FRAMES)),  # never more grasps than frames
+        bool(dedupe), clearance, force, stiffness,
     )  # fmt: skip
+    status, h, w, codes, rows, ks, frames, gaps, posture_rows, world_rot, world_pos = found[:11]
+    best, slides = found[11:]
     if status != FOUND:
         return BoxRefusal(_why_none(status, table, box, h, w, codes, rows, min_below, best))
     n = len(model.actuated_joint_names)
     out = []
-    for rank, (k, f, gap, posture, rot, pos) in enumerate(
+    for rank, (k, f, gap, posture, rot, pos, slide) in enumerate(
         zip(ks.tolist(), frames.tolist(), gaps.tolist(), posture_rows.tolist(),
-            world_rot.reshape(-1, 9).tolist(), world_pos.tolist(), strict=True),
+            world_rot.reshape(-1, 9).tolist(), world_pos.tolist(), slides.tolist(),
+            strict=True),
         start=1,
     ):  # fmt: skip
         i, j, sz, sx, _ = FRAMES[f]
@@ -152,7 +158,8 @@ def box_grasps(
             BoxGrasp(
                 rank=rank, width_axis=AXES[i], approach_face=_face(j, sz),
                 thumb_face=_face(i, -sx), depth=float(h[k]), width=float(w[k]),
-                support_clearance=None if support is None else gap, answer=answer,
+                support_clearance=None if support is None else gap, slide=float(slide),
+                answer=answer,
             )
         )  # fmt: skip
     return out

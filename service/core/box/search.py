@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from service.core.hand.arrays import G_USED, FloatArray
+from service.core.hand.arrays import F_TIP_RADIUS, G_USED, FloatArray
 from service.core.hand.roles import N_FINGERS
 from service.core.kinematics.tree import link_poses, lowest_along
 from service.core.postures.compute import P_PREGRASP, P_WRIST, postures_one
@@ -26,6 +26,10 @@ from service.core.table.lookup import table_solve_one
 AXES = "xyz"
 DEPTHS = 8  # depths tried per (width axis, approach axis)
 Q_TIE = 1e-3  # Q values closer than this rank by the tie-breaks
+# A candidate every contact of which keeps a fingertip radius from its face's edges ranks
+# above every one that does not (a contact at an edge rolls off it): its Q rank gets this.
+MARGIN_RANK = 10 * round(1.0 / Q_TIE)
+SLIDE_TOL = 1e-9  # m: a slide that clears the support by round-off only still clears
 CLEARANCE_TIE = 1e-9  # m: support clearances are compared rounded to this (then enumeration)
 
 # What box_search found.
@@ -118,6 +122,45 @@ def _placement(
 
 
 @njit(cache=True, nogil=True)
+def _slid(pos: FloatArray, rot: FloatArray, slide: float) -> None:
+    """O moved by ``slide`` along its y (the fingers' line) in ``pos``."""
+    for i in range(3):
+        pos[i] += rot[i, 1] * slide
+
+
+@njit(cache=True, nogil=True)
+def _slide_range(hand: Any, row: FloatArray, half: float, keep_margin: bool) -> tuple[float, float]:
+    """The slides along O's y that keep every contact of the grasp type on the face
+    (``half`` its half extent there), with ``keep_margin`` a fingertip radius from its
+    edges; lo > hi where none does."""
+    lo, hi = -np.inf, np.inf
+    for f in range(N_FINGERS):
+        if hand.grasp[G_USED + f] == 1:
+            margin = hand.fingers[f, F_TIP_RADIUS] if keep_margin else 0.0
+            y = row[CONT + 3 * f + 1]
+            lo = max(lo, -half + margin - y)
+            hi = min(hi, half - margin - y)
+    return lo, hi
+
+
+@njit(cache=True, nogil=True)
+def _edge_margin(hand: Any, row: FloatArray, size: FloatArray, k: int, depth: float) -> bool:
+    """Whether every contact of size ``k``, centred on its face, keeps a fingertip radius
+    from the face's edges: along the approach (the grasp plane ``depth`` below the face and
+    the box's far edge) and along the fingers' line."""
+    pair = k // DEPTHS
+    extent = size[PAIR_APPROACH[pair]]
+    half = 0.5 * size[PAIR_ALONG[pair]]
+    for f in range(N_FINGERS):
+        if hand.grasp[G_USED + f] == 1:
+            r = hand.fingers[f, F_TIP_RADIUS]
+            y = abs(row[CONT + 3 * f + 1])
+            if depth < r or extent - depth < r or half - y < r:
+                return False
+    return True
+
+
+@njit(cache=True, nogil=True)
 def _plane_in_root(
     row: FloatArray,
     world_rot: FloatArray,
@@ -188,9 +231,12 @@ def _before(a_q: int, a_h: float, a_c: int, b_q: int, b_h: float, b_c: int) -> b
 
 
 @njit(cache=True, nogil=True)
-def _ranked(rows: FloatArray, h: FloatArray, on_faces: np.ndarray) -> tuple[Any, Any, Any]:
+def _ranked(
+    hand: Any, size: FloatArray, rows: FloatArray, h: FloatArray, on_faces: np.ndarray
+) -> tuple[Any, Any, Any]:
     """The candidates c = frame · DEPTHS + d whose size is on the faces, in rank order, with
-    their sizes k and Q ranks."""
+    their sizes k and ranks: the contacts' edge margin (:func:`_edge_margin`) first, then Q
+    (to Q_TIE)."""
     n = 0
     cand = np.empty(N_CANDIDATES, dtype=np.int64)
     for c in range(N_CANDIDATES):
@@ -203,6 +249,8 @@ def _ranked(rows: FloatArray, h: FloatArray, on_faces: np.ndarray) -> tuple[Any,
     for m in range(n):
         k_of[m] = FRAME_PAIR[cand[m] // DEPTHS] * DEPTHS + cand[m] % DEPTHS
         q_rank[m] = np.int64(np.rint(rows[k_of[m], QUAL] / Q_TIE))
+        if _edge_margin(hand, rows[k_of[m]], size, k_of[m], h[k_of[m]]):
+            q_rank[m] += MARGIN_RANK
     # insertion sort: at most N_CANDIDATES, and numba's argsort takes no compound key
     for m in range(1, n):
         c, k, r = cand[m], k_of[m], q_rank[m]
@@ -241,8 +289,9 @@ def box_search(
 
     Returns (status: FOUND or why none, the sizes' h, w, codes (region, a negative refusal
     or NOT_TRIED) and rows, then per grasp found in rank order: its size k, frame, support
-    clearance (inf without a support), postures row, world-from-O rotation and position; and
-    for NONE_CLEAR the best support clearance of any candidate)."""
+    clearance (inf without a support), postures row, world-from-O rotation and position; for
+    NONE_CLEAR the best support clearance of any candidate; and each grasp's slide along the
+    fingers' line from the face's middle)."""
     t, hand, decay, kin, fa = packed[0]
     n = hand.limits.shape[0]
     h, w, exists = _sizes(size, h0, h1, min_below)
@@ -255,14 +304,15 @@ def box_search(
         np.empty((max_candidates, P_PREGRASP + 2 * n)),  # postures
         np.empty((max_candidates, 3, 3)),  # world from O
         np.empty((max_candidates, 3)),
+        np.empty(max_candidates),  # slide along the fingers' line
     )
     status, count, best = TOO_THIN, 0, -np.inf
     if exists.any():
         any_valid, on_faces = _solve_sizes(t, hand, decay, size, h, w, exists, codes, rows)
         status = NONE_ON_FACES if any_valid else NONE_VALID
         if on_faces.any():
-            cand, k_of, q_rank = _ranked(rows, h, on_faces)
-            ctx = (kin, fa, rows, h, w, pregrasp_clearance, force, stiffness)
+            cand, k_of, q_rank = _ranked(hand, size, rows, h, on_faces)
+            ctx = (kin, fa, hand, rows, h, w, pregrasp_clearance, force, stiffness)
             placed = (size, box_rot, centre)
             if has_support:
                 count, best = _first_clear_per_key(
@@ -271,10 +321,10 @@ def box_search(
                 status = FOUND if count else NONE_CLEAR
             else:
                 count, status = _first_per_key(ctx, placed, cand, k_of, dedupe, found), FOUND
-    k, frame, gap, posture, rot, pos = found
+    k, frame, gap, posture, rot, pos, slide = found
     return (
         status, h, w, codes, rows, k[:count], frame[:count], gap[:count], posture[:count],
-        rot[:count], pos[:count], best,
+        rot[:count], pos[:count], best, slide[:count],
     )  # fmt: skip
 
 
@@ -319,22 +369,37 @@ def _keep(
     postures: FloatArray,
     world_rot: FloatArray,
     world_pos: FloatArray,
+    slide: float,
     found: Any,
     count: int,
 ) -> None:
     """Grasp ``count`` of ``found`` (:func:`box_search`'s arrays)."""
-    found_k, found_frame, found_clear, found_post, found_rot, found_pos = found
+    found_k, found_frame, found_clear, found_post, found_rot, found_pos, found_slide = found
     found_k[count], found_frame[count], found_clear[count] = k, frame, gap
     found_post[count] = postures
     found_rot[count] = world_rot
     found_pos[count] = world_pos
+    found_slide[count] = slide
+
+
+@njit(cache=True, nogil=True)
+def _slide_for(hand: Any, row: FloatArray, half: float, wanted: float) -> float:
+    """The slide nearest ``wanted`` that keeps the contacts a fingertip radius from the
+    face's edges, or, where that falls short of it, on the face at all."""
+    lo, hi = _slide_range(hand, row, half, True)
+    if lo <= hi:
+        slide = min(max(wanted, lo), hi)
+        if slide == wanted:
+            return slide
+    lo, hi = _slide_range(hand, row, half, False)
+    return min(max(wanted, lo), hi)
 
 
 @njit(cache=True, nogil=True)
 def _first_per_key(ctx: Any, placed: Any, cand: Any, k_of: Any, dedupe: bool, found: Any) -> int:
     """Without a support every candidate clears: the first of each key (frame, or pair
     with ``dedupe``) in rank order is its grasp. Returns how many ``found`` holds."""
-    kin, fa, rows, h, w, pregrasp_clearance, force, stiffness = ctx
+    kin, fa, _, rows, h, w, pregrasp_clearance, force, stiffness = ctx
     size, box_rot, centre = placed
     postures = np.empty(found[3].shape[1])
     world_rot = np.empty((3, 3))
@@ -352,7 +417,7 @@ def _first_per_key(ctx: Any, placed: Any, cand: Any, k_of: Any, dedupe: bool, fo
         k = k_of[p]
         postures_one(kin, fa, rows[k], h[k], w[k], pregrasp_clearance, force, stiffness, postures)
         _placement(box_rot, centre, size, frame, h[k], world_rot, world_pos)
-        _keep(k, frame, np.inf, postures, world_rot, world_pos, found, count)
+        _keep(k, frame, np.inf, postures, world_rot, world_pos, 0.0, found, count)
         count += 1
     return count
 
@@ -369,12 +434,16 @@ def _first_clear_per_key(
     dedupe: bool,
     found: Any,
 ) -> tuple[int, float]:
-    """With a support: in rank order, a group of equal (Q rank, depth) at a time, the
+    """With a support: in rank order, a group of equal (rank, depth) at a time, the
     clearances of its members whose key has no grasp yet (their postures only where the
     grasp posture clears the plane), which break the group's ties, then the enumeration
-    order; the first of each key that clears is its grasp. Returns (how many ``found``
-    holds, the best clearance of all evaluated)."""
-    kin, fa, rows, h, w, pregrasp_clearance, force, stiffness = ctx
+    order; the first of each key that clears is its grasp. A candidate whose hand crosses
+    the plane centred on the face is slid along the fingers' line away from it (the hand is
+    rigid in O: its clearance grows linearly with the slide), as far as that clears it and
+    the contacts keep a fingertip radius from the face's edges, or stay on the face at all
+    (:func:`_slide_for`). Returns (how many ``found`` holds, the best clearance of all
+    evaluated)."""
+    kin, fa, hand, rows, h, w, pregrasp_clearance, force, stiffness = ctx
     size, box_rot, centre = placed
     m = cand.shape[0]
     n = kin.limits.shape[0]
@@ -384,6 +453,7 @@ def _first_clear_per_key(
     posture_rows = np.empty((m, found[3].shape[1]))
     world_rot, world_pos = np.empty((m, 3, 3)), np.empty((m, 3))
     n_obj, n_root, off_root = np.empty((m, 3)), np.empty((m, 3)), np.empty(m)
+    slides = np.zeros(m)
     pending = np.zeros(m, dtype=np.bool_)  # gaps holds the grasp posture's (< 0) alone
     done = np.zeros(N_FRAMES, dtype=np.bool_)
     count, best, start = 0, -np.inf, 0
@@ -396,11 +466,18 @@ def _first_clear_per_key(
             if done[FRAME_PAIR[frame] if dedupe else frame]:
                 continue
             k = k_of[p]
+            half = 0.5 * size[PAIR_ALONG[FRAME_PAIR[frame]]]
             _placement(box_rot, centre, size, frame, h[k], world_rot[p], world_pos[p])
             off_root[p] = _plane_in_root(
                 rows[k], world_rot[p], world_pos[p], normal, offset, n_obj[p], n_root[p]
             )
             gaps[p] = _lowest(kin, rows[k, Q0 : Q0 + n], n_root[p], q, rot, pos) - off_root[p]
+            along = n_obj[p, 1]  # the clearance gained per metre of slide
+            if gaps[p] < 0.0 and abs(along) > 1e-9:
+                slides[p] = _slide_for(hand, rows[k], half, (SLIDE_TOL - gaps[p]) / along)
+                gaps[p] += slides[p] * along
+                off_root[p] -= slides[p] * along
+                _slid(world_pos[p], world_rot[p], slides[p])
             if gaps[p] < 0.0:  # through the plane already: its pre-grasp cannot change that
                 pending[p] = True
                 continue
@@ -408,6 +485,12 @@ def _first_clear_per_key(
                          posture_rows[p])  # fmt: skip
             gaps[p] = _pregrasp_clearance(kin, rows[k], posture_rows[p], gaps[p], n_obj[p],
                                           n_root[p], off_root[p], q, rot, pos)  # fmt: skip
+            if gaps[p] < 0.0 and abs(along) > 1e-9:  # the pre-grasp crosses: slide on
+                more = _slide_for(hand, rows[k], half, slides[p] + (SLIDE_TOL - gaps[p]) / along)
+                gaps[p] += (more - slides[p]) * along
+                off_root[p] -= (more - slides[p]) * along
+                _slid(world_pos[p], world_rot[p], more - slides[p])
+                slides[p] = more
             best = max(best, gaps[p])
         # mirrored frames clear the plane equally but for round-off: that must not decide
         tie = np.rint(gaps[start:stop] / CLEARANCE_TIE)
@@ -417,8 +500,8 @@ def _first_clear_per_key(
             if done[key] or not gaps[p] >= 0.0 or count == found[0].shape[0]:
                 continue
             done[key] = True
-            _keep(k_of[p], frame, gaps[p], posture_rows[p], world_rot[p], world_pos[p], found,
-                  count)  # fmt: skip
+            _keep(k_of[p], frame, gaps[p], posture_rows[p], world_rot[p], world_pos[p],
+                  slides[p], found, count)  # fmt: skip
             count += 1
         start = stop
     if count == 0:  # nothing passed: the refusal names the best whole clearance
