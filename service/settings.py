@@ -23,7 +23,7 @@ def _default_build_command() -> list[str]:
 
 
 def _every_type() -> list[GraspTypeName]:
-    return list(get_args(GraspTypeName))
+    return sorted(get_args(GraspTypeName), key=DEFAULT_ORDER.index)
 
 
 class Settings(BaseSettings):

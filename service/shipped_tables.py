@@ -25,7 +25,7 @@ from typing import Any
 
 from sqlalchemy.orm import Session, sessionmaker
 
-from service.core.hand.roles import DEFAULT_GRASP_TYPE
+from service.core.hand.roles import DEFAULT_GRASP_TYPE, DEFAULT_ORDER
 from service.store import repository
 from service.store.jobs import lock_job_creation
 from service.store.transfer import TableSetFile, import_table_set, read_table_set_file
@@ -147,8 +147,9 @@ def import_shipped_sets(
     shipped = manifest()
     imported: dict[tuple[str, str], int] = {}
     for hand in hands:
-        for (name, kind), entry in sorted(shipped.items()):
-            version = _import_one(factory, entry) if name == hand else None
+        for kind in DEFAULT_ORDER:  # the paper's first: a fresh store's set 1
+            entry = shipped.get((hand, kind))
+            version = None if entry is None else _import_one(factory, entry)
             if version is not None:
                 imported[(hand, kind)] = version
     return imported

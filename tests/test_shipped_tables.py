@@ -7,6 +7,7 @@ import json
 import logging
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -152,7 +153,7 @@ def test_a_shipped_set_made_by_other_code_is_not_imported_and_the_server_says_wh
     assert any("other code" in str(getattr(r, "reason", "")) for r in caplog.records)
 
 
-def test_a_build_never_calls_the_box_search_which_the_digest_leaves_out(
+def test_a_build_reaches_the_box_search_only_to_compile_it_so_the_digest_leaves_it_out(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     from offline.build import run_build
@@ -160,15 +161,27 @@ def test_a_build_never_calls_the_box_search_which_the_digest_leaves_out(
     from service.core import grasp
     from service.core.box import grasps, search
 
-    def refuse(*args: object, **kwargs: object) -> None:
-        raise AssertionError("a build called the box search")
+    stacks: list[set[str]] = []
+
+    def recording(real: Callable[..., object]) -> Callable[..., object]:
+        def call(*args: object, **kwargs: object) -> object:
+            frame, modules = sys._getframe(1), set()
+            while frame is not None:
+                modules.add(frame.f_globals.get("__name__", ""))
+                frame = frame.f_back
+            stacks.append(modules)
+            return real(*args, **kwargs)
+
+        return call
 
     for module, name in ((search, "box_search"), (grasps, "box_search"),
                          (grasps, "box_grasps"), (grasp, "box_grasps")):  # fmt: skip
-        monkeypatch.setattr(module, name, refuse)
+        monkeypatch.setattr(module, name, recording(getattr(module, name)))
     grid = GridSpec(0.02, 0.04, 0.01, 0.03, 0.05, 0.01)
     params = BuildParams(grid=grid, workers=1, off_grid_samples=5, physics_samples=1)
     run_build(params, f"sqlite:///{tmp_path / 'a.db'}")
+    # only through the kernel warm-up (which compiles it and discards what it returns)
+    assert stacks and all("service.core.warmup" in modules for modules in stacks)
     names = [f.relative_to(shipped_tables.ROOT).as_posix() for f in shipped_tables.build_files()]
     assert "service/core/solve/steps.py" in names
     assert not [n for n in names if n.startswith("service/core/box/")]

@@ -44,7 +44,11 @@ def record(url: str) -> dict[str, Any]:
         r = ask("/grasp", content=b"{height: 1}", headers={"Content-Type": "application/json"})
         errors.setdefault(r.json()["error"], {"status": r.status_code, "body": r.json()})
     with tempfile.TemporaryDirectory() as empty:  # a store without tables: no_table
-        app = create_app(Settings(database_url=f"sqlite:///{empty}/x.db", build_on_start=False))
+        app = create_app(
+            Settings(
+                database_url=f"sqlite:///{empty}/x.db", build_on_start=False, shipped_tables=False
+            )
+        )
         with TestClient(app) as client:
             r = client.post("/grasp", json={"height": 0.05, "width": 0.06})
             errors.setdefault(r.json()["error"], {"status": r.status_code, "body": r.json()})

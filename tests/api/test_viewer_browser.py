@@ -273,3 +273,26 @@ def test_the_page_opens_on_the_services_default_hand(
                     assert page.fact("table version") == "1"
             finally:
                 page.page.close()
+
+
+def test_a_grasp_type_is_chosen_and_the_map_follows_it(viewer: Page, server: str) -> None:
+    """The mini store serves planar only: choosing tripod asks for it and shows the API's
+    reason, with no map; the default order answers planar again, its map back."""
+    viewer.problems.clear()
+    viewer.set_input("#height", "30")
+    assert viewer.set_input("#width", "50") == "drawn"
+    assert viewer.fact("grasp type") == "planar (thumb, index, middle, ring)"
+    before = viewer.count()
+    viewer.page.select_option("#grasp-type", "tripod")
+    assert viewer.drawn(before) == "refused"
+    refusal = _api(server, {"height": 0.03, "width": 0.05, "grasp_type": "tripod"}).json()
+    message = viewer.page.locator("#message").inner_text()
+    assert message == f"{refusal['error']}: {refusal['message']}"
+    assert refusal["error"] == "grasp_type_not_served"
+    note = viewer.page.locator("#map-note").inner_text()
+    assert note.startswith("No table set of this grasp type"), note
+    before = viewer.count()
+    viewer.page.select_option("#grasp-type", "")
+    assert viewer.drawn(before) == "drawn"
+    assert viewer.page.locator("#map-note").inner_text().startswith("Table set 1:")
+    assert all("422" in p for p in viewer.problems), viewer.problems  # the refusal's note only

@@ -26,18 +26,29 @@ from typing import Any
 
 import pytest
 
+from service.core.hand.roles import DEFAULT_ORDER
+from service.settings import Settings
+
 HERE = Path(__file__).resolve().parent
 REPO_ROOT = HERE.parents[1]
 COMPOSE_FILE = REPO_ROOT / "compose.yaml"
 STANDIN_TAG = "localhost/grasp-postgres-standin:bookworm"
-READY_TIMEOUT_S = 900.0  # the first start builds the default table set (one replica builds)
+READY_TIMEOUT_S = 900.0  # generous: a first start imports the shipped sets, or builds them
 DB_TIMEOUT_S = 120.0
+DEFAULT_HAND = Settings.model_fields["default_hand"].default
 
 
 def _free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
+
+
+def _one_set_per_type(tables: list[dict[str, Any]]) -> bool:
+    """The store holds the default hand's shipped set of each grasp type once, and no other:
+    nothing was built or imported twice."""
+    kinds = sorted((t["hand"], t["grasp_type"], t["status"]) for t in tables)
+    return kinds == sorted((DEFAULT_HAND, kind, "ready") for kind in DEFAULT_ORDER)
 
 
 def _http(method: str, url: str, body: dict[str, Any] | None = None) -> tuple[int, Any]:
@@ -156,7 +167,7 @@ def test_compose_two_replicas_share_one_postgres_store(engine: Any, image: str) 
             assert status == 200, (url, status, answer)
             versions.append(answer["table_version"])
             status, tables = _http("GET", url + "/tables")
-            assert status == 200 and len(tables) == 1, f"{url}: not one shared table set: {tables}"
+            assert status == 200 and _one_set_per_type(tables), f"{url}: not one store: {tables}"
         assert versions[0] == versions[1] is not None, versions
     finally:
         run("down", "-v", "-t", "20", check=False, timeout=300)

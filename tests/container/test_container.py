@@ -32,7 +32,10 @@ import pytest
 # The compose test lives in compose_check.py but is collected here: both need the image, and
 # pytest-xdist (--dist loadfile) keeps one module on one worker, so the image is built once
 # rather than by two workers at the same time.
-from tests.container.compose_check import test_compose_two_replicas_share_one_postgres_store
+from tests.container.compose_check import (
+    _one_set_per_type,
+    test_compose_two_replicas_share_one_postgres_store,
+)
 
 HERE = Path(__file__).resolve().parent
 REPO_ROOT = HERE.parents[1]
@@ -345,7 +348,7 @@ def test_image_serves_read_only_unprivileged_stops_gracefully_and_keeps_store_an
         again = _grasp(base_url)
         assert again["table_version"] == version, (again["table_version"], version)
         status, tables = _http("GET", base_url + "/tables")
-        assert status == 200 and len(tables) == 1, f"rebuilt after restart: {tables}"
+        assert status == 200 and _one_set_per_type(tables), f"rebuilt after restart: {tables}"
         assert not _builds_running(second), f"a build runs after restart: {_builds_running(second)}"
         status, metrics = _http("GET", base_url + "/metrics")
         late = [
