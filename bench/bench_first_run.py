@@ -118,7 +118,7 @@ def serve_until_ready(folder: Path, cache: Path, timeout: float) -> dict[str, ob
                 answers = first_answers(base)
                 break
             last = body
-            time.sleep(0.5)
+            time.sleep(0.05)  # the restart's figure is a few seconds: resolve it finely
     finally:
         os.killpg(proc.pid, signal.SIGTERM)
         proc.wait(timeout=60)

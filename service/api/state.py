@@ -88,7 +88,7 @@ class AppState:
             changed = repository.sync_shipped_hands(session)
         if changed:
             log.info("shipped hands written to the store", extra={"hands": changed})
-        state.tables.refresh()  # the hands, for the kernels' warm-up
+        state.tables.refresh_hands()  # for the warm-up; the sets load while the kernels do
         if is_warm(settings.default_hand):  # another app of this process did it already
             state._warm()
         else:  # not joined at stop: a compile cannot be interrupted, and a stop must be quick

@@ -64,6 +64,11 @@ class TableCache:
             if kind == DEFAULT_GRASP_TYPE
         }
 
+    def refresh_hands(self) -> None:
+        """Read the store's hands only (what the kernels' warm-up needs), not their sets."""
+        with self._refresh_lock, self._factory() as session:
+            self._hands.refresh(session)
+
     def refresh(self) -> list[str]:
         """Read the store's hands, then load every hand's newly active sets; the hands whose
         served sets changed (loaded, or dropped because its hand's model changed)."""
