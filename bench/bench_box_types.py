@@ -7,7 +7,9 @@ random yaw. Each is asked of ``POST /grasp/box``'s core (``service.core.box.gras
 each type's shipped set of the hand, then as the service answers it without a type (the types
 in their default order). The first candidate's size (its depth and width) is then checked by
 ``offline.physics`` (the slab model of the build's check, six gravity directions, the hand's
-execution defaults): not yet the box on the table lifted by the hand. Run from the repository
+execution defaults), and every type's first candidate is played in MuJoCo as a robot would
+(``offline.lift``: the box on the table, the squeeze, a lift of the hand by 10 cm and a hold;
+held: the box moved at most 2 cm and turned at most 15° in the hand). Run from the repository
 root::
 
     .venv/bin/python bench/bench_box_types.py [--hand allegro_right] [--boxes 200]
@@ -28,7 +30,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import perf_record
 
+from offline.lift import LiftParams, lift_check
 from offline.physics import GraspInputs, check_grasp, static_plan
+from service.api.wire import to_wire
 from service.core.box.grasps import Box, BoxRefusal, Support, box_grasps
 from service.core.grasp import Refusal, table_grasp
 from service.core.hand.roles import DEFAULT_ORDER
@@ -83,6 +87,7 @@ def main() -> None:
     parser.add_argument("--hand", default="allegro_right")
     parser.add_argument("--boxes", type=int, default=200)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--mass", type=float, default=LiftParams().mass, help="kg, the lift's box")
     parser.add_argument(perf_record.NO_RECORD, action="store_true", help=perf_record.NO_RECORD_HELP)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as scratch:
@@ -98,14 +103,27 @@ def main() -> None:
     answered = {k: 0 for k in kinds}
     first_of: dict[str, str] = {}
     held = {k: [0, 0] for k in kinds}
+    lifted = {k: [0, 0] for k in kinds}  # each type's own first candidate
+    lifted_first = [0, 0]  # the first answer in the default order
+    lift = LiftParams(mass=args.mass)
     household = []
     for name, box in boxes:
-        found = {}
+        found, lift_reason = {}, ""
         for kind in kinds:
             result = box_grasps(tables[kind], box, support=TABLE, max_candidates=1)
             if not isinstance(result, BoxRefusal):
                 answered[kind] += 1
                 found[kind] = result[0]
+                check = lift_check(
+                    tables[kind].model, to_wire(result[0].answer), box.size, box.rot, box.centre,
+                    TABLE.normal, TABLE.offset, lift,
+                )  # fmt: skip
+                lifted[kind][0] += int(check.held)
+                lifted[kind][1] += 1
+                if len(found) == 1:
+                    lifted_first[0] += int(check.held)
+                    lifted_first[1] += 1
+                    lift_reason = check.reason
         first = next((k for k in kinds if k in found), None)
         if first is not None:
             first_of[name] = first
@@ -116,8 +134,11 @@ def main() -> None:
                 held[first][0] += int(check.held)
                 held[first][1] += 1
         if name in HOUSEHOLD:
+            verdict = "" if first is None else (
+                ", lifted" if not lift_reason else f", not lifted: {lift_reason}"
+            )  # fmt: skip
             household.append(f"  {name:14s} {' x '.join(f'{1000 * s:.0f}' for s in box.size)} mm: "
-                             + (first or "refused"))  # fmt: skip
+                             + (first or "refused") + verdict)  # fmt: skip
     n = len(boxes)
     print(f"{n} boxes on a table ({len(HOUSEHOLD)} household, {args.boxes} random, edges "
           "15-250 mm):")  # fmt: skip
@@ -131,6 +152,15 @@ def main() -> None:
         if checked:
             print(f"  {kind:7s} first grasps held in the six-direction check: {ok}/{checked} "
                   f"({100 * ok / checked:.0f}%)")  # fmt: skip
+    for kind in kinds:
+        ok, checked = lifted[kind]
+        if checked:
+            print(f"  {kind:7s} first candidates held in the lift ({1000 * lift.mass:.0f} g box): "
+                  f"{ok}/{checked} ({100 * ok / checked:.0f}%)")  # fmt: skip
+    ok, checked = lifted_first
+    if checked:
+        print(f"  the service's first answer (default order) held in the lift: {ok}/{checked} "
+              f"({100 * ok / checked:.0f}%)")  # fmt: skip
     print("household objects, the type answering first:")
     print("\n".join(household))
 

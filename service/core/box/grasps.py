@@ -8,7 +8,8 @@ below it. For a box that leaves these choices:
 - which box axis lies along the width (3), which of the other two the palm approaches (2), and
   from which side (2), and which of the two width faces the thumb takes (2): 24 object frames;
 - the depth: ``DEPTHS`` values from the grid's lowest height to the box's extent along the
-  approach less ``min_below`` (so the contacts are on the faces with box below them).
+  approach less ``min_below`` (so the contacts are on the faces with box below them), the
+  inner one nearest the box's middle moved onto it (a side pinch through the centre).
 
 Every (depth, width) is looked up and solved in one compiled pass over the table
 (:mod:`service.core.box.search`, the whole search in one call; the surfaces' rows: a size
@@ -18,10 +19,13 @@ third axis (O's y), and those whose hand crosses the support plane in the grasp 
 the pre-grasp posture anywhere on the approach (checked at both ends of the straight approach,
 where the distance to a plane is extreme), centred on the face or slid along O's y away from the
 plane as far as the contacts stay on the face (a fingertip radius from its edges where they
-can). Ranking, a robustness order: first whether every contact keeps a fingertip radius from
-its face's edges (the grasp plane that far below the approached face and above the box's far
-edge, the contacts that far inside along O's y: a contact at an edge rolls off it), then Q (to
-1e-3), then the deeper grasp (more of the box in the hand), then the larger clearance above the
+can). Ranking, a robustness order: with a support plane, first whether a two-contact grasp's
+line passes within ``search.BALANCE_LEVER`` of the box's centre square to the plane's normal
+(else the weight turns the box about the line, which the pads resist by torsional friction
+only; a grasp of more contacts counts as balanced); then whether every contact keeps a
+fingertip radius from its face's edges (the grasp plane that far below the approached face and
+above the box's far edge, the contacts that far inside along O's y: a contact at an edge rolls
+off it), then Q (to 1e-3), then the deeper grasp (more of the box in the hand), then the larger clearance above the
 support plane, then the enumeration order; one depth per frame. Without a support plane only
 the answered candidates' postures are computed; with one, the clearances are evaluated in rank
 order, one group of equal (rank, depth) at a time and only for frames (or symmetry classes)

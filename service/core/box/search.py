@@ -29,6 +29,13 @@ Q_TIE = 1e-3  # Q values closer than this rank by the tie-breaks
 # A candidate every contact of which keeps a fingertip radius from its face's edges ranks
 # above every one that does not (a contact at an edge rolls off it): its Q rank gets this.
 MARGIN_RANK = 10 * round(1.0 / Q_TIE)
+# A grasp of two contacts (a pinch) resists a turn about their line by the pads' torsional
+# friction only: one whose line passes within BALANCE_LEVER of the box's centre, measured
+# square to the support's normal (the weight's lever about the line), ranks above every one
+# whose line does not, the edge margin's class included (a lift turns those out of the hand:
+# bench/bench_box_types.py).
+BALANCE_LEVER = 0.005  # m
+BALANCE_RANK = 2 * MARGIN_RANK
 SLIDE_TOL = 1e-9  # m: a slide that clears the support by round-off only still clears
 CLEARANCE_TIE = 1e-9  # m: support clearances are compared rounded to this (then enumeration)
 
@@ -91,6 +98,12 @@ def _sizes(
             h[k] = stop if d == DEPTHS - 1 else d * step + h0
             w[k] = size[PAIR_WIDTH[pair]]
             exists[k] = span >= 0.0 and (span > 0.0 or d == 0)
+        # the inner depth nearest the box's middle moves onto it: a side grasp whose plane
+        # holds the centre (a pinch's balance, BALANCE_LEVER)
+        middle = 0.5 * size[PAIR_APPROACH[pair]]
+        if span > 0.0 and h0 < middle < top:
+            d = min(max(int(np.rint((middle - h0) / step)), 1), DEPTHS - 2)
+            h[pair * DEPTHS + d] = middle
     return h, w, exists
 
 
@@ -231,12 +244,48 @@ def _before(a_q: int, a_h: float, a_c: int, b_q: int, b_h: float, b_c: int) -> b
 
 
 @njit(cache=True, nogil=True)
+def _balanced(
+    hand: Any, row: FloatArray, size: FloatArray, frame: int, depth: float, down: FloatArray
+) -> bool:
+    """Whether a two-contact grasp's line passes within BALANCE_LEVER of the box's centre,
+    square to ``down`` (O's frame ``frame`` in the box; ``down`` in the box frame). True for
+    a grasp of more contacts (not on one line)."""
+    used = 0
+    a = np.zeros(3)
+    b = np.zeros(3)
+    for f in range(N_FINGERS):
+        if hand.grasp[G_USED + f] == 1:
+            p = b if used else a
+            for i in range(3):
+                p[i] = row[CONT + 3 * f + i]
+            used += 1
+    if used != 2:
+        return True
+    axes = FRAME_AXES[frame]  # O's axes in the box frame, as columns
+    g = axes.T @ down  # the weight's direction in O
+    u = b - a
+    u = u / np.sqrt(u @ u)
+    r = -a.copy()  # from contact a to the centre, (0, 0, -(extent/2 - depth)) in O
+    r[2] -= 0.5 * size[PAIR_APPROACH[FRAME_PAIR[frame]]] - depth
+    lever = u[0] * (r[1] * g[2] - r[2] * g[1]) + u[1] * (r[2] * g[0] - r[0] * g[2])
+    lever += u[2] * (r[0] * g[1] - r[1] * g[0])
+    return abs(lever) <= BALANCE_LEVER
+
+
+@njit(cache=True, nogil=True)
 def _ranked(
-    hand: Any, size: FloatArray, rows: FloatArray, h: FloatArray, on_faces: np.ndarray
+    hand: Any,
+    size: FloatArray,
+    rows: FloatArray,
+    h: FloatArray,
+    on_faces: np.ndarray,
+    down: FloatArray,
+    has_down: bool,
 ) -> tuple[Any, Any, Any]:
     """The candidates c = frame · DEPTHS + d whose size is on the faces, in rank order, with
-    their sizes k and ranks: the contacts' edge margin (:func:`_edge_margin`) first, then Q
-    (to Q_TIE)."""
+    their sizes k and ranks: with a support (``down``: its inward normal in the box frame), a
+    two-contact grasp's balance (:func:`_balanced`) first; the contacts' edge margin
+    (:func:`_edge_margin`); then Q (to Q_TIE)."""
     n = 0
     cand = np.empty(N_CANDIDATES, dtype=np.int64)
     for c in range(N_CANDIDATES):
@@ -251,6 +300,8 @@ def _ranked(
         q_rank[m] = np.int64(np.rint(rows[k_of[m], QUAL] / Q_TIE))
         if _edge_margin(hand, rows[k_of[m]], size, k_of[m], h[k_of[m]]):
             q_rank[m] += MARGIN_RANK
+        if has_down and _balanced(hand, rows[k_of[m]], size, cand[m] // DEPTHS, h[k_of[m]], down):
+            q_rank[m] += BALANCE_RANK
     # insertion sort: at most N_CANDIDATES, and numba's argsort takes no compound key
     for m in range(1, n):
         c, k, r = cand[m], k_of[m], q_rank[m]
@@ -311,7 +362,8 @@ def box_search(
         any_valid, on_faces = _solve_sizes(t, hand, decay, size, h, w, exists, codes, rows)
         status = NONE_ON_FACES if any_valid else NONE_VALID
         if on_faces.any():
-            cand, k_of, q_rank = _ranked(hand, size, rows, h, on_faces)
+            down = -(box_rot.T @ normal)  # the weight's direction in the box frame
+            cand, k_of, q_rank = _ranked(hand, size, rows, h, on_faces, down, has_support)
             ctx = (kin, fa, hand, rows, h, w, pregrasp_clearance, force, stiffness)
             placed = (size, box_rot, centre)
             if has_support:
