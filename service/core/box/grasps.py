@@ -14,25 +14,25 @@ below it. For a box that leaves these choices:
 Every (depth, width) is looked up and solved in one compiled pass over the table
 (:mod:`service.core.box.search`, the whole search in one call; the surfaces' rows: a size
 they miss is skipped rather than climbed, its frame's other depths remain).
-Dropped: frames whose fingertips (the grasp type's) fall beyond the box's edges along its
-third axis (O's y), and those whose hand crosses the support plane in the grasp posture or in
-the pre-grasp posture anywhere on the approach (checked at both ends of the straight approach,
-where the distance to a plane is extreme), centred on the face or slid along O's y away from the
-plane as far as the contacts stay on the face (a fingertip radius from its edges where they
+Dropped: frames whose fingertips (the grasp type's) fall beyond the box's edges along its third
+axis (O's y), and those whose hand crosses the support plane in the grasp posture or in the
+pre-grasp posture anywhere on the approach (checked at both ends of the straight approach,
+where the distance to a plane is extreme), centred on the face or slid along O's y away from
+the plane as far as the contacts stay on the face (a fingertip radius from its edges where they
 can). Ranking, a robustness order: with a support plane, first whether a two-contact grasp's
 line passes within ``search.BALANCE_LEVER`` of the box's centre square to the plane's normal
 (else the weight turns the box about the line, which the pads resist by torsional friction
 only; a grasp of more contacts counts as balanced); then whether every contact keeps a
 fingertip radius from its face's edges (the grasp plane that far below the approached face and
 above the box's far edge, the contacts that far inside along O's y: a contact at an edge rolls
-off it), then Q (to 1e-3), then the deeper grasp (more of the box in the hand), then the larger clearance above the
-support plane, then the enumeration order; one depth per frame. Without a support plane only
-the answered candidates' postures are computed; with one, the clearances are evaluated in rank
-order, one group of equal (rank, depth) at a time and only for frames (or symmetry classes)
-still without a grasp, until enough candidates pass; a candidate's grasp posture first, its
-pre-grasp (and postures) only where that clears the plane. The box's 180° symmetries map the
-four sign choices of one (width axis, approach axis) onto each other (the same Q, mirrored
-hands): ``dedupe`` keeps the best; clearances are compared on a grid of
+off it), then Q (to 1e-3), then the deeper grasp (more of the box in the hand), then the larger
+clearance above the support plane, then the enumeration order; one depth per frame. Without a
+support plane only the answered candidates' postures are computed; with one, the clearances are
+evaluated in rank order, one group of equal (rank, depth) at a time and only for frames (or
+symmetry classes) still without a grasp, until enough candidates pass; a candidate's grasp
+posture first, its pre-grasp (and postures) only where that clears the plane. The box's 180°
+symmetries map the four sign choices of one (width axis, approach axis) onto each other (the
+same Q, mirrored hands): ``dedupe`` keeps the best; clearances are compared on a grid of
 ``box.search.CLEARANCE_TIE``, so that round-off does not pick between mirror images.
 """
 
