@@ -151,16 +151,16 @@ def main() -> None:
         ok, checked = held[kind]
         if checked:
             print(f"  {kind:7s} first grasps held in the six-direction check: {ok}/{checked} "
-                  f"({100 * ok / checked:.0f}%)")  # fmt: skip
+                  f"({100 * ok / checked:.1f}%)")  # fmt: skip
     for kind in kinds:
         ok, checked = lifted[kind]
         if checked:
             print(f"  {kind:7s} first candidates held in the lift ({1000 * lift.mass:.0f} g box): "
-                  f"{ok}/{checked} ({100 * ok / checked:.0f}%)")  # fmt: skip
+                  f"{ok}/{checked} ({100 * ok / checked:.1f}%)")  # fmt: skip
     ok, checked = lifted_first
     if checked:
         print(f"  the service's first answer (default order) held in the lift: {ok}/{checked} "
-              f"({100 * ok / checked:.0f}%)")  # fmt: skip
+              f"({100 * ok / checked:.1f}%)")  # fmt: skip
     print("household objects, the type answering first:")
     print("\n".join(household))
 
