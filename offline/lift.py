@@ -25,6 +25,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from offline.mjcf import OBJECT_BODY, OBJECT_RGBA, SceneSpec, hand_spec
+from offline.mjcf import _wxyz as _wxyz_of_xyzw
+from offline.physics import _smoothstep
 from service.core.hand.model import HandModel
 
 LIFT_JOINT = "lift"
@@ -63,14 +65,8 @@ class LiftResult:
         return asdict(self)
 
 
-def _smoothstep(s: float) -> float:
-    s = min(max(s, 0.0), 1.0)
-    return s * s * (3.0 - 2.0 * s)
-
-
 def _wxyz(rot: np.ndarray) -> list[float]:
-    x, y, z, w = Rotation.from_matrix(rot).as_quat()
-    return [float(w), float(x), float(y), float(z)]
+    return _wxyz_of_xyzw(Rotation.from_matrix(rot).as_quat())
 
 
 def _pose(d: mujoco.MjData, body: int) -> tuple[np.ndarray, np.ndarray]:
