@@ -10,14 +10,14 @@ and turned at most ``rotation_limit_deg`` from the squeezed grasp to the end of 
 boxes, fingertip spheres, joints and servos); the hand's root gets one stiff slide joint
 along the normal for the lift, and the table is a plane that touches the box only (as the
 service keeps the hand clear of the support, a hand–table contact is not simulated but
-reported: ``hand_below`` is the lowest hand geom's height above the plane before the lift).
+reported: ``hand_clearance`` is the lowest hand geom's height above the plane before the lift).
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import mujoco
@@ -26,27 +26,30 @@ from scipy.spatial.transform import Rotation
 
 from offline.mjcf import OBJECT_BODY, OBJECT_RGBA, SceneSpec, hand_spec
 from offline.mjcf import _wxyz as _wxyz_of_xyzw
-from offline.physics import _smoothstep
+from offline.physics import PhysicsParams, _smoothstep
 from service.core.hand.model import HandModel
 
 LIFT_JOINT = "lift"
 GRAVITY = 9.81
 
 
+_BUILD = PhysicsParams()  # the build's check: the same box, contacts, squeeze and verdict
+
+
 @dataclass(frozen=True)
 class LiftParams:
-    mass: float = 0.1  # kg
-    friction: float = 1.0
+    mass: float = _BUILD.mass  # kg
+    friction: float = _BUILD.friction
     lift: float = 0.10  # m along the support's normal
     lift_seconds: float = 1.0
     hold_seconds: float = 1.0
     settle_seconds: float = 0.2  # the box comes to rest on the table, the hand at its grasp
-    ramp_seconds: float = 0.3  # grasp → squeeze targets
-    squeeze_seconds: float = 0.3  # held at the squeeze before the lift
-    displacement_limit: float = 0.02  # m
-    rotation_limit_deg: float = 15.0
-    timestep: float = 0.001
-    impratio: float = 10.0
+    ramp_seconds: float = _BUILD.ramp  # grasp → squeeze targets
+    squeeze_seconds: float = _BUILD.settle  # held at the squeeze before the lift
+    displacement_limit: float = _BUILD.displacement_limit  # m
+    rotation_limit_deg: float = _BUILD.rotation_limit_deg
+    timestep: float = _BUILD.timestep
+    impratio: float = _BUILD.impratio
     lift_stiffness: float = 20000.0  # N/m of the root's slide servo (a stiff arm)
     lift_damping: float = 400.0  # N·s/m
 
@@ -60,9 +63,6 @@ class LiftResult:
     hand_clearance: float  # m, the lowest hand geom above the support before the lift
     reason: str  # "" when held
     seconds: float
-
-    def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 def _wxyz(rot: np.ndarray) -> list[float]:

@@ -244,32 +244,33 @@ def _before(a_q: int, a_h: float, a_c: int, b_q: int, b_h: float, b_c: int) -> b
 
 
 @njit(cache=True, nogil=True)
-def _balanced(
-    hand: Any, row: FloatArray, size: FloatArray, frame: int, depth: float, down: FloatArray
-) -> bool:
-    """Whether a two-contact grasp's line passes within BALANCE_LEVER of the box's centre,
-    square to ``down`` (O's frame ``frame`` in the box; ``down`` in the box frame). True for
-    a grasp of more contacts (not on one line)."""
-    used = 0
-    a = np.zeros(3)
-    b = np.zeros(3)
+def _pinch_fingers(hand: Any) -> tuple[int, int]:
+    """The two fingers of a two-contact grasp type, or (-1, -1) for a grasp of more."""
+    a, b, used = -1, -1, 0
     for f in range(N_FINGERS):
         if hand.grasp[G_USED + f] == 1:
-            p = b if used else a
-            for i in range(3):
-                p[i] = row[CONT + 3 * f + i]
+            if used == 0:
+                a = f
+            else:
+                b = f
             used += 1
-    if used != 2:
-        return True
-    axes = FRAME_AXES[frame]  # O's axes in the box frame, as columns
-    g = axes.T @ down  # the weight's direction in O
-    u = b - a
+    return (a, b) if used == 2 else (-1, -1)
+
+
+@njit(cache=True, nogil=True)
+def _balanced(
+    row: FloatArray, fa: int, fb: int, size: FloatArray, frame: int, depth: float, down: FloatArray
+) -> bool:
+    """Whether the line of the contacts of fingers ``fa`` and ``fb`` passes within
+    BALANCE_LEVER of the box's centre, square to ``down`` (O's frame ``frame`` in the box;
+    ``down`` in the box frame)."""
+    a = row[CONT + 3 * fa : CONT + 3 * fa + 3]
+    u = row[CONT + 3 * fb : CONT + 3 * fb + 3] - a
     u = u / np.sqrt(u @ u)
-    r = -a.copy()  # from contact a to the centre, (0, 0, -(extent/2 - depth)) in O
+    g = FRAME_AXES[frame].T @ down  # the weight's direction in O
+    r = -a  # from contact a to the centre, at (0, 0, -(extent/2 - depth)) in O
     r[2] -= 0.5 * size[PAIR_APPROACH[FRAME_PAIR[frame]]] - depth
-    lever = u[0] * (r[1] * g[2] - r[2] * g[1]) + u[1] * (r[2] * g[0] - r[0] * g[2])
-    lever += u[2] * (r[0] * g[1] - r[1] * g[0])
-    return abs(lever) <= BALANCE_LEVER
+    return abs(u @ np.cross(r, g)) <= BALANCE_LEVER
 
 
 @njit(cache=True, nogil=True)
@@ -295,12 +296,14 @@ def _ranked(
     cand = cand[:n]
     k_of = np.empty(n, dtype=np.int64)
     q_rank = np.empty(n, dtype=np.int64)
+    fa, fb = _pinch_fingers(hand)
+    balance = has_down and fa >= 0  # a grasp of three or more contacts is not on one line
     for m in range(n):
         k_of[m] = FRAME_PAIR[cand[m] // DEPTHS] * DEPTHS + cand[m] % DEPTHS
         q_rank[m] = np.int64(np.rint(rows[k_of[m], QUAL] / Q_TIE))
         if _edge_margin(hand, rows[k_of[m]], size, k_of[m], h[k_of[m]]):
             q_rank[m] += MARGIN_RANK
-        if has_down and _balanced(hand, rows[k_of[m]], size, cand[m] // DEPTHS, h[k_of[m]], down):
+        if balance and _balanced(rows[k_of[m]], fa, fb, size, cand[m] // DEPTHS, h[k_of[m]], down):
             q_rank[m] += BALANCE_RANK
     # insertion sort: at most N_CANDIDATES, and numba's argsort takes no compound key
     for m in range(1, n):
