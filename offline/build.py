@@ -206,6 +206,7 @@ def run_build(
     factory = db.make_session_factory(db.make_engine(database_url))
     with factory.begin() as session:
         model = repository.load_stored_hand(session, params.hand)
+    model.grasp_type(params.grasp_type)  # ValueError: the hand does not do it
     model_json = model.to_json()
     with factory.begin() as session:
         if job_id is None:

@@ -13,7 +13,7 @@ from typing import Any
 from offline.cli_defaults import default_hand
 from offline.extras import MissingExtra, require_figures
 from offline.grid import GridSpec
-from service.core.hand.roles import DEFAULT_GRASP_TYPE, DEFAULT_ORDER, GRASP_TYPES
+from service.core.hand.roles import DEFAULT_GRASP_TYPE, GRASP_TYPES
 from service.core.solve.quality import QualityParams
 from service.logs import configure_logging
 from service.store import db, repository
@@ -38,12 +38,16 @@ def _cmd_build(args: argparse.Namespace) -> int:
 
 
 def _build(args: argparse.Namespace) -> int:
+    hand_types = [DEFAULT_GRASP_TYPE]
     if args.job_id is None:  # the server checked its jobs' hands; here, say it before a job
         try:
-            repository.load_stored_hand(_url(args), args.hand)
+            model = repository.load_stored_hand(_url(args), args.hand)
+            if args.grasp_type is not None:
+                model.grasp_type(args.grasp_type)  # ValueError: the hand does not do it
         except (StoreError, ValueError) as exc:
             log.error("build refused", extra={"reason": str(exc), "hand": args.hand})
             return 2
+        hand_types = list(model.grasp_type_names)
     from offline.build import BuildParams
     from offline.physics import PhysicsParams
 
@@ -56,10 +60,9 @@ def _build(args: argparse.Namespace) -> int:
         args.resolution,
     )
     quality = QualityParams(args.joint_decay, args.tip_decay, args.height_decay)
-    # a server's job is one set (it names the type); by hand, every type unless one is named
-    kinds = [args.grasp_type] if args.grasp_type else (
-        [DEFAULT_GRASP_TYPE] if args.job_id else list(DEFAULT_ORDER)
-    )  # fmt: skip
+    # a server's job is one set (it names the type); by hand, every type of the hand unless
+    # one is named
+    kinds = [args.grasp_type] if args.grasp_type else hand_types
     code = 0
     for kind in kinds:
         params = BuildParams(

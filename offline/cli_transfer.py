@@ -15,6 +15,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from service.core.hand.model import load_hand
 from service.core.hand.roles import DEFAULT_GRASP_TYPE, GRASP_TYPES
 from service.shipped_tables import MANIFEST, SHIPPED_DIR, build_digest, file_sha256
 from service.store import db, repository
@@ -79,7 +80,8 @@ def ship(
     with tempfile.TemporaryDirectory() as scratch:
         url = f"sqlite:///{scratch}/ship.db"
         factory = _factory(url)
-        for hand, kind in [(h, k) for h in hands for k in kinds or GRASP_TYPES]:
+        plan = [(h, k) for h in hands for k in load_hand(h).grasp_type_names]
+        for hand, kind in [(h, k) for h, k in plan if not kinds or k in kinds]:
             params = BuildParams(hand=hand, grasp_type=kind, workers=workers)
             version, summary = run_build(params, url)
             path = SHIPPED_DIR / shipped_file_name(hand, kind)

@@ -181,7 +181,12 @@ class AppState:
             if repository.running_job(session) is not None:
                 return
             for hand, kind in list(self._pending_builds):
-                if self.tables.get(hand, kind) is not None or self.hands.get(hand) is None:
+                known = self.hands.get(hand)
+                if (
+                    self.tables.get(hand, kind) is not None
+                    or known is None
+                    or kind not in known.model.grasp_type_names
+                ):
                     self._pending_builds.remove((hand, kind))
                     continue
                 jobs = [
@@ -308,8 +313,15 @@ class AppState:
         hand yet), 422 ``grasp_type_not_served`` for another type (it is served once built),
         or 422 ``unknown_hand`` when the store has no such hand (requests name hands freely;
         this is where an unknown one is found, off the path of a served one)."""
-        if self.hands.get(hand) is None:
+        known = self.hands.get(hand)
+        if known is None:
             return self.unknown_hand(hand)
+        if kind not in known.model.grasp_type_names:
+            why = (
+                f"hand {hand!r} does not do the {kind} grasp (its mapping file's grasp_types): "
+                f"its types are {', '.join(known.model.grasp_type_names)}"
+            )
+            return ApiError(422, "grasp_type_not_served", why, "grasp_type")
         if kind != DEFAULT_GRASP_TYPE:
             refused = self.tables.refused(hand, kind)
             why = (

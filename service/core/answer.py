@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from service.core.hand.model import Execution, HandModel
-from service.core.hand.roles import DEFAULT_GRASP_TYPE, FINGER_ROLES, grasp_type
+from service.core.hand.roles import DEFAULT_GRASP_TYPE, FINGER_ROLES, GRASP_TYPES, GraspType
 from service.core.kinematics.rotations import (
     Matrix3,
     matrix_from_quaternion,
@@ -23,7 +23,7 @@ from service.core.kinematics.rotations import (
 )
 from service.core.postures.compute import Postures, grasp_postures, many_postures
 from service.core.solve import ik, layout
-from service.core.solve.configurations import STATUS_TEXTS, Configurations
+from service.core.solve.configurations import Configurations, status_texts
 
 HEIGHT_TOL = ik.HEIGHT_TOL  # as in Configurations.valid and the compiled table path
 
@@ -150,12 +150,12 @@ def answer_from_row(
     postures: Postures,
     execution: Execution,
     physics: PhysicsSummary | None = None,
-    kind: str = DEFAULT_GRASP_TYPE,
+    kind: GraspType = GRASP_TYPES[DEFAULT_GRASP_TYPE],
 ) -> GraspAnswer:
     """The answer for one solver row (``layout.row_size(joints)`` floats) of grasp type
     ``kind`` and its postures; positions in O, or in the world frame when
     ``world_from_object`` is given."""
-    used = grasp_type(kind).used
+    used = kind.used
     rot = layout.WRIST_ROTATION.of(row)
     pos = list(layout.WRIST_POSITION.of(row))
     pre_pos = postures.pregrasp_wrist_position
@@ -182,7 +182,7 @@ def answer_from_row(
         list(layout.WRIST_ANGLES.of(row)),
         [list(layout.TIP_ANGLES.finger(row, f)) for f in used], contacts, tips,
         list(layout.QUALITY.of(row)), row[layout.HALLOW], row[layout.INLIM] > 0.5,
-        row_valid(row, height), STATUS_TEXTS[kind].get(status, f"status {status}"), kind,
+        row_valid(row, height), status_texts(kind).get(status, f"status {status}"), kind.name,
         [FINGER_ROLES[f] for f in used],
     )  # fmt: skip
 
@@ -217,7 +217,7 @@ def grasp_answers(
             world_from_object=world_from_object,
             postures=postures[k],
             execution=model.execution,
-            kind=kind,
+            kind=model.grasp_type(kind),
         )
         for k in range(configs.n)
     ]
@@ -254,7 +254,7 @@ def invalid_reason(
     """Why a solved row of grasp type ``kind`` is not a valid configuration, in words."""
     status = int(row[layout.STATUS])
     if status != ik.OK:
-        return STATUS_TEXTS[kind].get(status, f"solver status {status}")
+        return status_texts(model.grasp_type(kind)).get(status, f"solver status {status}")
     joints = layout.joints(row, len(model.actuated_joint_names))
     for name, q in zip(model.actuated_joint_names, joints, strict=True):
         spec = model.joint(name)
@@ -263,7 +263,7 @@ def invalid_reason(
                 f"joint {name} would be at {q:.4f} rad, outside its range "
                 f"[{spec.lower:.4f}, {spec.upper:.4f}]"
             )
-    for f in grasp_type(kind).used:
+    for f in model.grasp_type(kind).used:
         role = FINGER_ROLES[f]
         for k, ((lo, hi), label) in enumerate(zip(model.tip_ranges, ("11", "12"), strict=True)):
             a = layout.TIP_ANGLES.finger(row, f)[k]
@@ -305,5 +305,5 @@ def row_answer(
         row, h, w, hand=model.name, root_link=model.root_link,
         joint_names=model.actuated_joint_names, method=method, table_version=table_version,
         region=region, world_from_object=pose, postures=postures, execution=used,
-        physics=physics, kind=kind,
+        physics=physics, kind=model.grasp_type(kind),
     )  # fmt: skip

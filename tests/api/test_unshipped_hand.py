@@ -1,7 +1,8 @@
 """A hand the service does not ship, made for this test (the LEAP Hand scaled by 1.2, every
 joint and link renamed) and written up only as its URDF and a mapping file, imports through
 the CLI, builds, and serves answers whose joint angles put the fingertips on the object's faces
-through its own URDF, by an independent forward kinematics (yourdfpy)."""
+through its own URDF, by an independent forward kinematics (yourdfpy). Its mapping declares
+its grasp types: the planar grasp and a pinch by the middle finger, no tripod."""
 
 from __future__ import annotations
 
@@ -25,6 +26,8 @@ NAME = "big_leap"
 SCALE = 1.2
 PREFIX = "big_"
 GRID = GridSpec(0.01, 0.05, 0.01, 0.03, 0.09, 0.01)
+PINCH_GRID = GridSpec(0.01, 0.03, 0.01, 0.02, 0.06, 0.01)
+GRASP_TYPES = {"planar": {}, "pinch": {"opposed": "middle"}}
 
 
 def _scaled(match: re.Match[str]) -> str:
@@ -41,7 +44,7 @@ def big_urdf(text: str) -> str:
 
 def big_mapping(text: str, urdf_file: str) -> str:
     data: dict[str, Any] = json.loads(text)
-    data.update(name=NAME, urdf=urdf_file)
+    data.update(name=NAME, urdf=urdf_file, grasp_types=GRASP_TYPES)
     data["root_link"] = PREFIX + data["root_link"]
     data["reference_joint"] = PREFIX + data["reference_joint"]
     data["palm"]["link"] = PREFIX + data["palm"]["link"]
@@ -75,6 +78,10 @@ def built(tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Path, dict[str
     run_build(
         BuildParams(hand=NAME, grid=GRID, workers=1, off_grid_samples=10, physics_samples=0), url
     )
+    run_build(
+        BuildParams(hand=NAME, grasp_type="pinch", grid=PINCH_GRID, workers=1,
+                    off_grid_samples=10, physics_samples=0), url,
+    )  # fmt: skip
     return url, urdf, json.loads(mapping.read_text())
 
 
@@ -121,7 +128,8 @@ def test_an_unshipped_hand_imports_builds_and_serves_grasps_on_the_faces(
                 assert answer["valid"] and answer["hand"] == NAME
                 assert answer["wrist"]["link"] == PREFIX + "base"
                 centres = tip_centres(urdf, mapping, answer)
-                for role, (centre, radius) in centres.items():
+                for role in answer["roles"]:  # a size the planar set refuses: the pinch's
+                    centre, radius = centres[role]
                     side = -1.0 if role == "thumb" else 1.0
                     assert centre[0] == pytest.approx(side * (w / 2 + radius), abs=1e-6), role
                     assert centre[2] == pytest.approx(0.0, abs=1e-6), role
@@ -132,3 +140,39 @@ def test_an_unshipped_hand_imports_builds_and_serves_grasps_on_the_faces(
                     assert centres[role][0][1] == pytest.approx(0.0, abs=1e-6)
                 answered += 1
         assert answered >= 8, f"only {answered} sizes of the grid answered"
+
+
+def test_its_declared_types_are_served_with_their_roles_and_no_other(
+    built: tuple[str, Path, dict[str, Any]], admin: dict[str, str]
+) -> None:
+    url, urdf, mapping = built
+    with serve(make_settings(url)) as client:
+        listed = client.get(f"/hands/{NAME}").json()["grasp_types"]
+        assert [(t["name"], t["roles"]) for t in listed] == [
+            ("planar", ["thumb", "index", "middle", "ring"]), ("pinch", ["thumb", "middle"]),
+        ]  # fmt: skip
+        assert all(t["active_table_version"] is not None for t in listed)
+        w = 0.035
+        r = client.post("/grasp", json={"height": 0.015, "width": w, "hand": NAME,
+                                        "grasp_type": "pinch"})  # fmt: skip
+        assert r.status_code == 200, r.text
+        answer = r.json()
+        assert answer["roles"] == ["thumb", "middle"] and set(answer["contacts"]) == {
+            "thumb", "middle"
+        }  # fmt: skip
+        centres = tip_centres(urdf, mapping, answer)
+        for role in ("thumb", "middle"):
+            centre, radius = centres[role]
+            side = -1.0 if role == "thumb" else 1.0
+            assert centre[0] == pytest.approx(side * (w / 2 + radius), abs=1e-6), role
+            assert centre[1] == pytest.approx(0.0, abs=1e-6) and abs(centre[2]) < 1e-6
+        tripod = client.post("/grasp", json={"height": 0.015, "width": w, "hand": NAME,
+                                             "grasp_type": "tripod"})  # fmt: skip
+        assert tripod.status_code == 422
+        assert tripod.json()["error"] == "grasp_type_not_served"
+        assert "does not do the tripod grasp" in tripod.json()["message"]
+        rebuild = client.post("/admin/rebuild", headers=admin,
+                              json={"hand": NAME, "grasp_type": "tripod"})  # fmt: skip
+        assert rebuild.status_code == 422, rebuild.text
+        assert rebuild.json()["field"] == "grasp_type"
+        assert "its types are planar, pinch" in rebuild.json()["message"]

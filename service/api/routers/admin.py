@@ -71,6 +71,13 @@ def rebuild(state: StateDep, body: RebuildRequest | None = None) -> dict[str, An
         with state.factory() as session:  # a hand imported since the last poll
             state.hands.refresh(session)
         state.known_hand(hand)  # 422 unknown_hand if the store has none of that name
+    model = state.known_hand(hand).model
+    if body.grasp_type is not None and body.grasp_type not in model.grasp_type_names:
+        raise ApiError(
+            422, "invalid_value",
+            f"hand {hand!r} does not do the {body.grasp_type} grasp (its mapping file's "
+            f"grasp_types): its types are {', '.join(model.grasp_type_names)}", "grasp_type",
+        )  # fmt: skip
     _check_bounds(body)
     overrides = body.model_dump(exclude={"hand", "activate"}, exclude_none=True)
     return job_out(state.runner.start(hand, overrides, activate=body.activate))

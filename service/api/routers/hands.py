@@ -14,7 +14,7 @@ from service.api.schemas import HandDetail, HandSummary
 from service.api.served import KnownHand, ServedTable
 from service.api.view_schemas import ForwardKinematicsRequest, ForwardKinematicsResponse
 from service.core.hand.model import HandModel
-from service.core.hand.roles import FINGER_ROLES, GRASP_TYPES
+from service.core.hand.roles import FINGER_ROLES
 from service.store import repository
 
 router = APIRouter(prefix="/hands", tags=["hands"])
@@ -71,7 +71,7 @@ def _summary(state: StateDep, name: str, known: KnownHand) -> dict[str, Any]:
                 "description": kind.summary,
                 "active_table_version": _version(state.served(name, kind.name)),
             }
-            for kind in GRASP_TYPES.values()
+            for kind in model.grasp_types
         ],
     }
 

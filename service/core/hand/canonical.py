@@ -77,7 +77,6 @@ from service.core.hand.roles import (
     THUMB,
     GraspType,
     finger_name,
-    grasp_type,
 )
 from service.core.kinematics.rotations import axis_angle_matrix, rpy_matrix
 from service.core.kinematics.tree import kinematics_for, link_poses_of
@@ -265,7 +264,7 @@ def grasp_row(kind: GraspType) -> IntArray:
 def hand_arrays(model: HandModel, kind: GraspType | None = None) -> HandArrays:
     """Build (and check) the kernels' view of ``model`` for a grasp type (default: the
     paper's); ``ValueError`` names what fails."""
-    kind = kind or grasp_type(DEFAULT_GRASP_TYPE)
+    kind = kind or model.grasp_type(model.grasp_type_names[0])
     opposed = kind.opposed
     names = model.actuated_joint_names
     qindex = {n: i for i, n in enumerate(names)}
@@ -485,7 +484,8 @@ def with_limit_margin(arrays: HandArrays, margin: float) -> HandArrays:
 
 @lru_cache(maxsize=64)
 def _arrays_for_json(text: str, kind: str) -> HandArrays:
-    return hand_arrays(HandModel.from_json(text), grasp_type(kind))
+    model = HandModel.from_json(text)
+    return hand_arrays(model, model.grasp_type(kind))
 
 
 def arrays_for_model(model: HandModel, kind: str = DEFAULT_GRASP_TYPE) -> HandArrays:
@@ -498,4 +498,5 @@ def arrays_for_model(model: HandModel, kind: str = DEFAULT_GRASP_TYPE) -> HandAr
 @lru_cache(maxsize=16)
 def arrays_for(name: str, kind: str = DEFAULT_GRASP_TYPE) -> HandArrays:
     """Cached kernels' view of a shipped hand for grasp type ``kind``."""
-    return hand_arrays(load_hand(name), grasp_type(kind))
+    model = load_hand(name)
+    return hand_arrays(model, model.grasp_type(kind))

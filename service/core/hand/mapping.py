@@ -29,6 +29,7 @@ from pydantic import BaseModel, ConfigDict, Field, StringConstraints, Validation
 from pydantic import model_validator as _model_validator
 
 from service.core.hand.model import (
+    STANDARD_TYPES,
     BoxSpec,
     Execution,
     FingerSpec,
@@ -38,7 +39,16 @@ from service.core.hand.model import (
     Vec3,
     check_hand_model,
 )
-from service.core.hand.roles import FINGER_ROLES, REST_ROLE, THUMB
+from service.core.hand.roles import (
+    DEFAULT_GRASP_TYPE,
+    DEFAULT_ORDER,
+    FINGER_ROLES,
+    REST_ROLE,
+    THUMB,
+    GraspType,
+    GraspTypeName,
+    declared_type,
+)
 from service.core.hand.urdf import HandImportError, UrdfHand, read_urdf
 from service.core.kinematics.rotations import rpy_product
 
@@ -178,6 +188,28 @@ class FingerMapping(_Strict):
         return self
 
 
+class GraspTypeMapping(_Strict):
+    """One grasp type the hand does, with its roles (each absent part: the type's standard
+    definition, docs/hands.md)."""
+
+    opposed: Literal["index", "middle", "ring"] | None = Field(
+        default=None,
+        description="The finger (by role) the thumb opposes: its chain fixes the wrist (steps "
+        "ii-iii). Standard: the middle finger (planar, tripod), the index (pinch).",
+    )
+    on_face: list[Literal["index", "middle", "ring"]] | None = Field(
+        default=None,
+        description="The fingers (by role) set on the opposed finger's face (step vii): none "
+        "for a pinch, one for a tripod, two for the planar grasp. Standard: index and ring "
+        "(planar), index (tripod).",
+    )
+    thumb_centred: bool | None = Field(
+        default=None,
+        description="The thumb faces the pressing fingers' mean along the fingers' line "
+        "rather than the opposed finger. Standard: true for the tripod only.",
+    )
+
+
 class CollisionBoxMapping(_Strict):
     """An extra collision box (for links whose URDF collisions are meshes)."""
 
@@ -239,6 +271,12 @@ class HandMapping(_Strict):
     fingers: list[FingerMapping] = Field(min_length=4)
     collision_boxes: list[CollisionBoxMapping] = Field(default_factory=list)
     execution: ExecutionMapping = Field(default_factory=ExecutionMapping)
+    grasp_types: dict[GraspTypeName, GraspTypeMapping] | None = Field(
+        default=None,
+        description="The grasp types the hand does, each with its roles ({} for the type's "
+        "standard roles); planar (the paper's, every hand's default) is required. Absent: "
+        "every type, standard roles.",
+    )
     source: SourceMapping | None = None
 
     @_model_validator(mode="after")
@@ -255,7 +293,35 @@ class HandMapping(_Strict):
         for k, name in enumerate(names):
             if name in names[:k]:
                 raise ValueError(f"fingers[{k}]: the finger name {name!r} is used twice")
+        if self.grasp_types is not None and DEFAULT_GRASP_TYPE not in self.grasp_types:
+            raise ValueError(
+                f"grasp_types: {DEFAULT_GRASP_TYPE!r} (the paper's grasp, every hand's "
+                "default) is required"
+            )
+        for kind in self.declared_types():
+            del kind  # declared_types raises on roles that do not fit
         return self
+
+    def declared_types(self) -> tuple[GraspType, ...]:
+        """The hand's grasp types with their roles, in the default order."""
+        if self.grasp_types is None:
+            return STANDARD_TYPES
+        out = []
+        for name in DEFAULT_ORDER:
+            spec = self.grasp_types.get(name)  # type: ignore[call-overload]
+            if spec is None:
+                continue
+            try:
+                out.append(
+                    declared_type(
+                        name, spec.opposed,
+                        None if spec.on_face is None else tuple(spec.on_face),
+                        spec.thumb_centred,
+                    )
+                )  # fmt: skip
+            except ValueError as exc:
+                raise ValueError(f"grasp_types.{name}.{exc}") from None
+        return tuple(out)
 
 
 assert set(FINGER_ROLES) | {REST_ROLE} == {"thumb", "index", "middle", "ring", "rest"}
@@ -498,6 +564,7 @@ class _Importer:
             finger_direction=finger_direction,
             source={} if self.m.source is None else self.m.source.model_dump(exclude_none=True),
             execution=Execution(**self.m.execution.model_dump()),
+            grasp_types=self.m.declared_types(),
         )
         try:
             check_hand_model(model)
@@ -559,6 +626,15 @@ def mapping_from_hand(model: HandModel, urdf_file: str | None = None) -> str:
         ],
     }
     data["execution"] = asdict(model.execution)
+    if model.grasp_types != STANDARD_TYPES:
+        data["grasp_types"] = {
+            t.name: {
+                "opposed": FINGER_ROLES[t.opposed],
+                "on_face": [FINGER_ROLES[f] for f in t.on_face],
+                "thumb_centred": t.thumb_centred,
+            }
+            for t in model.grasp_types
+        }
     if model.source:
         data["source"] = dict(model.source)
     return json.dumps(data, indent=2) + "\n"

@@ -15,13 +15,22 @@ from dataclasses import asdict, dataclass, field
 from importlib import resources
 from typing import Any, TypeVar
 
-from service.core.hand.roles import FINGER_ROLES, REST_ROLE
+from service.core.hand.roles import (
+    DEFAULT_GRASP_TYPE,
+    DEFAULT_ORDER,
+    FINGER_ROLES,
+    GRASP_TYPES,
+    REST_ROLE,
+    GraspType,
+    grasp_type,
+)
 
 T = TypeVar("T")
 MODEL_FORMAT = 2  # version of the model JSON document
 JOINT_FUNCTIONS = ("abduction", "rotation", "flexion")
 
 Vec3 = tuple[float, float, float]
+STANDARD_TYPES = tuple(GRASP_TYPES[name] for name in DEFAULT_ORDER)
 
 
 @dataclass(frozen=True)
@@ -110,6 +119,9 @@ class HandModel:
     finger_direction: Vec3
     source: dict[str, str] = field(default_factory=dict)
     execution: Execution = field(default_factory=Execution)
+    # The grasp types the hand does, in DEFAULT_ORDER, each with its roles (a mapping file's
+    # grasp_types; default: every type as roles.GRASP_TYPES defines it).
+    grasp_types: tuple[GraspType, ...] = STANDARD_TYPES
     format: int = MODEL_FORMAT
 
     @property
@@ -121,6 +133,23 @@ class HandModel:
     def grasping_fingers(self) -> tuple[FingerSpec, ...]:
         """The four fingers of the paper's grasp, in :data:`FINGER_ROLES` order."""
         return tuple(self.finger(role) for role in FINGER_ROLES)
+
+    @property
+    def grasp_type_names(self) -> tuple[str, ...]:
+        """The grasp types the hand does, in :data:`~service.core.hand.roles.DEFAULT_ORDER`."""
+        return tuple(t.name for t in self.grasp_types)
+
+    def grasp_type(self, name: str) -> GraspType:
+        """The hand's grasp type ``name`` with its roles; ``ValueError`` if the hand does not
+        do it (or no type has that name)."""
+        for kind in self.grasp_types:
+            if kind.name == name:
+                return kind
+        grasp_type(name)  # an unknown name: its own message
+        raise ValueError(
+            f"hand {self.name!r} does not do the {name} grasp: its types are "
+            f"{', '.join(self.grasp_type_names)}"
+        )
 
     def joint(self, name: str) -> JointSpec:
         for spec in self.joints:
@@ -150,7 +179,10 @@ class HandModel:
         return rest
 
     def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        data = asdict(self)
+        if self.grasp_types == STANDARD_TYPES:  # a model from before types were declared
+            del data["grasp_types"]
+        return data
 
     def to_json(self) -> str:
         return json.dumps(self.as_dict(), indent=1, sort_keys=True) + "\n"
@@ -216,6 +248,18 @@ class HandModel:
             finger_direction=_triple(data["finger_direction"]),
             source=dict(data.get("source", {})),
             execution=Execution(**data.get("execution", {})),
+            grasp_types=tuple(
+                GraspType(
+                    name=t["name"],
+                    opposed=int(t["opposed"]),
+                    on_face=tuple(int(f) for f in t["on_face"]),
+                    thumb_centred=bool(t["thumb_centred"]),
+                    summary=t["summary"],
+                )
+                for t in data["grasp_types"]
+            )
+            if "grasp_types" in data
+            else STANDARD_TYPES,
         )
         check_hand_model(model)
         return model
@@ -290,6 +334,15 @@ def check_hand_model(model: HandModel) -> None:
             raise ValueError(f"joint {j.name!r}: type {j.type!r} is not supported")
         if j.type == "revolute" and not j.lower < j.upper:
             raise ValueError(f"joint {j.name!r}: limits {j.lower}..{j.upper} are empty")
+    kinds = list(model.grasp_type_names)
+    for kind in kinds:
+        grasp_type(kind)  # a known type
+    if kinds != sorted(set(kinds), key=DEFAULT_ORDER.index) or DEFAULT_GRASP_TYPE not in kinds:
+        raise ValueError(
+            f"hand {model.name!r}: grasp types {kinds} must be distinct, in the order "
+            f"{', '.join(DEFAULT_ORDER)}, and include {DEFAULT_GRASP_TYPE!r} (the paper's "
+            "grasp, every hand's default)"
+        )
     roles = [f.role for f in model.fingers]
     for role in FINGER_ROLES:
         if roles.count(role) != 1:

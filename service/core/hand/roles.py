@@ -8,7 +8,9 @@ type, the finger the thumb opposes (steps ii–iii), those set on that finger's 
 The paper (§2.1): "A grasp with any number of fingers can be considered to obtain the wrist
 information off-line; it depends on the desired type of grasp." A :class:`GraspType` is that
 choice as data; the kernels read it from the hand's arrays (:mod:`service.core.hand.arrays`),
-so every type runs the same compiled steps.
+so every type runs the same compiled steps. :data:`GRASP_TYPES` are the standard definitions;
+a hand's mapping file may narrow the types it does and give a type its own roles
+(:func:`declared_type`), which its model carries (``HandModel.grasp_types``).
 """
 
 from __future__ import annotations
@@ -87,6 +89,45 @@ DEFAULT_GRASP_TYPE = "planar"  # the paper's, and the only one before grasp type
 DEFAULT_ORDER = ("planar", "tripod", "pinch")
 
 
+def declared_type(
+    name: str,
+    opposed: str | None = None,
+    on_face: tuple[str, ...] | None = None,
+    thumb_centred: bool | None = None,
+) -> GraspType:
+    """Grasp type ``name`` with a hand's own role assignment (a mapping file's
+    ``grasp_types``): ``opposed`` and ``on_face`` are role names (:data:`FINGER_ROLES`), each
+    absent part the standard definition's. The type keeps its number of contacts (a pinch
+    two, a tripod three, the planar grasp four); ``ValueError`` says what does not fit."""
+    standard = grasp_type(name)
+    if opposed is None and on_face is None and thumb_centred is None:
+        return standard
+    roles = {role: f for f, role in enumerate(FINGER_ROLES) if f != THUMB}
+
+    def finger(role: str, where: str) -> int:
+        if role not in roles:
+            raise ValueError(f"{where}: {role!r} is not one of {', '.join(roles)}")
+        return roles[role]
+
+    opposed_f = standard.opposed if opposed is None else finger(opposed, "opposed")
+    face = standard.on_face if on_face is None else tuple(finger(r, "on_face") for r in on_face)
+    if len(face) != len(standard.on_face):
+        raise ValueError(
+            f"on_face: a {name} sets {len(standard.on_face)} finger(s) on the opposed "
+            f"finger's face, got {len(face)}"
+        )
+    if opposed_f in face or len(set(face)) != len(face):
+        raise ValueError("on_face: each finger once, and not the opposed finger")
+    centred = standard.thumb_centred if thumb_centred is None else thumb_centred
+    if (opposed_f, face, centred) == (standard.opposed, standard.on_face, standard.thumb_centred):
+        return standard
+    beside = " and ".join(f"the {finger_name(f)}" for f in face)
+    summary = f"the thumb opposing the {finger_name(opposed_f)}" + (
+        f", {beside} beside it on its face" if face else ": two contacts"
+    )
+    return GraspType(name, opposed_f, face, centred, summary)
+
+
 def grasp_type(name: str) -> GraspType:
     """The grasp type called ``name``; ``ValueError`` names the known ones."""
     try:
@@ -119,6 +160,7 @@ __all__ = [
     "THUMB",
     "GraspType",
     "GraspTypeName",
+    "declared_type",
     "finger_name",
     "grasp_type",
 ]

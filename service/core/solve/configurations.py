@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -22,6 +23,7 @@ from service.core.solve.quality import QualityParams
 from service.core.solve.steps import solve_many
 
 
+@lru_cache(maxsize=64)
 def status_texts(kind: GraspType) -> dict[int, str]:
     """What each solver status says for grasp type ``kind`` (its fingers by name)."""
     return {
@@ -41,8 +43,7 @@ def status_texts(kind: GraspType) -> dict[int, str]:
     }
 
 
-STATUS_TEXTS = {name: status_texts(kind) for name, kind in GRASP_TYPES.items()}
-STATUS_TEXT = STATUS_TEXTS[DEFAULT_GRASP_TYPE]
+STATUS_TEXT = status_texts(GRASP_TYPES[DEFAULT_GRASP_TYPE])  # the paper's grasp
 
 
 @dataclass(frozen=True)
