@@ -15,7 +15,7 @@ import pytest
 
 from offline.build import BuildParams
 from service import shipped_tables
-from service.core.hand.model import available_hands, shipped_file
+from service.core.hand.model import available_hands, load_hand, shipped_file
 from service.core.hand.roles import DEFAULT_GRASP_TYPE, GRASP_TYPES
 from service.shipped_tables import build_digest, file_sha256, manifest
 from service.store import db, repository
@@ -37,7 +37,9 @@ def _factory(url: str):  # type: ignore[no-untyped-def]
 
 def test_every_shipped_hand_has_a_set_built_by_this_code_with_the_default_build() -> None:
     sets = manifest()
-    assert sorted(sets) == sorted((h, k) for h in available_hands() for k in GRASP_TYPES)
+    # every type each shipped hand declares (the shipped hands: all three)
+    expected = [(h, k) for h in available_hands() for k in load_hand(h).grasp_type_names]
+    assert sorted(sets) == sorted(expected)
     for (hand, kind), entry in sets.items():
         assert entry.build_digest == build_digest(), f"{hand}: made by other code; {REFRESH}"
         assert file_sha256(entry.path) == entry.sha256, f"{hand}: file edited; {REFRESH}"

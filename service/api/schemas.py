@@ -214,7 +214,11 @@ class BoxGraspResponse(TypedDict):
     ]
     count: int
     considered: Annotated[
-        int, Field(description="ways of taking the box enumerated (24 per grasp type tried)")
+        int,
+        Field(
+            description="ways of taking the box enumerated (24 per grasp type searched: a "
+            "later type only while fewer than max_candidates grasps were found)"
+        ),
     ]
     candidates: list[BoxCandidate]
 

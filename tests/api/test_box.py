@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Iterator
+from dataclasses import dataclass
+from functools import cache
 from typing import Any
 
 import numpy as np
@@ -14,18 +16,32 @@ import pytest
 from fastapi.testclient import TestClient
 from scipy.spatial.transform import Rotation
 
-from service.core.hand.model import load_hand
+from service.core.hand.model import HandModel, load_hand
 from service.core.hand.roles import FINGER_ROLES
 from tests.core import reference
-from tests.core.urdf_fk import shipped_kinematics
+from tests.core.urdf_fk import UrdfKinematics, shipped_kinematics
 
 HAND = "allegro_right"
 MODEL = load_hand(HAND)
-URDF_FK = shipped_kinematics(HAND)
-BOXES = reference.obstacle_boxes(MODEL, URDF_FK)
-RADII = reference.radii(MODEL)
 TOL = 1e-6  # m
 AXIS = {"x": 0, "y": 1, "z": 2}
+
+
+@dataclass(frozen=True)
+class HandRef:
+    """What the URDF says of a hand (yourdfpy), plus the model's fingertip spheres."""
+
+    model: HandModel
+    urdf_fk: UrdfKinematics
+    boxes: list[Any]
+    radii: np.ndarray
+
+
+@cache
+def hand_ref(hand: str = HAND) -> HandRef:
+    model, urdf_fk = load_hand(hand), shipped_kinematics(hand)
+    return HandRef(model, urdf_fk, reference.obstacle_boxes(model, urdf_fk),
+                   reference.radii(model))  # fmt: skip
 
 
 def _pose(position: Any, orientation: Any) -> np.ndarray:
@@ -35,42 +51,71 @@ def _pose(position: Any, orientation: Any) -> np.ndarray:
     return m
 
 
-def _hand_in_world(wrist: dict[str, Any], names: list[str], q: list[float]) -> dict[str, Any]:
+def _hand_in_world(
+    wrist: dict[str, Any], names: list[str], q: list[float], ref: HandRef | None = None
+) -> dict[str, Any]:
     """The URDF's link poses in the world for a wrist pose and joint vector."""
     world = _pose(wrist["position"], wrist["orientation"])
-    poses = URDF_FK.poses(reference.joint_cfg(names, q))
+    poses = (ref or hand_ref()).urdf_fk.poses(reference.joint_cfg(names, q))
     return {link: world @ pose for link, pose in poses.items()}
 
 
-def _lowest(poses: dict[str, Any], normal: np.ndarray) -> float:
+def _lowest(poses: dict[str, Any], normal: np.ndarray, ref: HandRef) -> float:
     """Least n · p over every collision box corner and fingertip sphere."""
     low = np.inf
-    for b in BOXES:
+    for b in ref.boxes:
         pose = poses[b.link] @ b.origin
         reach = np.abs(normal @ pose[:3, :3]) @ (b.size / 2)
         low = min(low, float(normal @ pose[:3, 3] - reach))
-    centres = reference.tip_centres(MODEL, poses)
-    return min(low, float((centres @ normal - RADII).min()))
+    centres = reference.tip_centres(ref.model, poses)
+    return min(low, float((centres @ normal - ref.radii).min()))
 
 
-def check_candidate(c: dict[str, Any], box: dict[str, Any], support: dict[str, Any] | None):
+def _check_idle_fingers_clear(
+    ref: HandRef,
+    answer: dict[str, Any],
+    poses: dict[str, Any],
+    size: np.ndarray,
+    box_pose: np.ndarray,
+) -> None:
+    """The fingers that the grasp type does not use: no point of their collision boxes and no
+    fingertip sphere inside the box."""
+    idle = [role for role in FINGER_ROLES if role not in answer["roles"]]
+    links = {ref.urdf_fk.child(j) for role in idle for j in ref.model.finger(role).joints}
+    boxes = [b for b in ref.boxes if b.link in links]
+    points = reference.box_lattice(boxes, poses, np.eye(3), np.zeros(3))
+    in_box = np.abs((points - box_pose[:3, 3]) @ box_pose[:3, :3])
+    assert not (in_box < size / 2 - TOL).all(axis=1).any(), idle
+    for role in idle:
+        tip = ref.model.tip(role)
+        centre = (poses[tip.link] @ np.array([*tip.centre, 1.0]))[:3]
+        local = (centre - box_pose[:3, 3]) @ box_pose[:3, :3]
+        gap = np.linalg.norm(np.maximum(np.abs(local) - size / 2, 0.0))
+        assert gap >= tip.radius - TOL, (role, gap)
+
+
+def check_candidate(
+    c: dict[str, Any], box: dict[str, Any], support: dict[str, Any] | None, hand: str = HAND
+) -> None:
     """Through the URDF: the grasp type's fingertips on the candidate's faces, the grasp
     plane at its depth, and no hand part through the support in the grasp and pre-grasp
     postures at both ends of the approach."""
+    ref = hand_ref(hand)
+    radii = ref.radii
     answer = c["answer"]
     names = answer["joints"]["name"]
     size = np.array(box["size"])
     box_pose = _pose(box["pose"]["position"], box["pose"]["orientation"])
-    poses = _hand_in_world(answer["wrist"], names, answer["postures"]["grasp"]["position"])
+    poses = _hand_in_world(answer["wrist"], names, answer["postures"]["grasp"]["position"], ref)
     used = [f for f, role in enumerate(FINGER_ROLES) if role in answer["roles"]]
-    centres = reference.tip_centres(MODEL, poses)[used]  # world, the grasp type's fingers
+    centres = reference.tip_centres(ref.model, poses)[used]  # world, the grasp type's fingers
     in_box = (centres - box_pose[:3, 3]) @ box_pose[:3, :3]
     i = AXIS[c["box_axes"]["width"]]
     thumb_sign = 1.0 if c["box_axes"]["thumb_face"][0] == "+" else -1.0
     assert c["box_axes"]["thumb_face"][1] == c["box_axes"]["width"]
     sides = np.array([thumb_sign if FINGER_ROLES[f] == "thumb" else -thumb_sign for f in used])
     # each sphere touches its face from outside: the centre a radius beyond it
-    np.testing.assert_allclose(in_box[:, i], sides * (size[i] / 2 + RADII[used]), atol=TOL)
+    np.testing.assert_allclose(in_box[:, i], sides * (size[i] / 2 + radii[used]), atol=TOL)
     contacts = in_box.copy()
     contacts[:, i] = sides * size[i] / 2
     for other in {0, 1, 2} - {i}:  # the contact point inside the face's rectangle
@@ -81,13 +126,15 @@ def check_candidate(c: dict[str, Any], box: dict[str, Any], support: dict[str, A
     np.testing.assert_allclose(sign * (sign * size[j] / 2 - in_box[:, j]), c["depth"], atol=TOL)
     assert c["depth"] < size[j]  # the box goes on below the grasp plane
     assert c["width"] == pytest.approx(size[i])
+    _check_idle_fingers_clear(ref, answer, poses, size, box_pose)
     if support is not None:
         n = np.array(support["normal"]) / np.linalg.norm(support["normal"])
         offset = support.get("offset", 0.0)
         pre = answer["approach"]["pregrasp_wrist"]
         pre_q = answer["postures"]["pregrasp"]["position"]
-        lows = [_lowest(poses, n)] + [
-            _lowest(_hand_in_world(wrist, names, pre_q), n) for wrist in (answer["wrist"], pre)
+        lows = [_lowest(poses, n, ref)] + [
+            _lowest(_hand_in_world(wrist, names, pre_q, ref), n, ref)
+            for wrist in (answer["wrist"], pre)
         ]
         assert min(lows) >= offset - TOL
         assert min(lows) - offset == pytest.approx(c["support_clearance"], abs=TOL)
@@ -103,6 +150,7 @@ def _keeps_edge_margin(c: dict[str, Any], box: dict[str, Any]) -> bool:
     poses = _hand_in_world(answer["wrist"], answer["joints"]["name"],
                            answer["postures"]["grasp"]["position"])  # fmt: skip
     centres = reference.tip_centres(MODEL, poses)
+    radii = hand_ref().radii
     in_box = (centres - box_pose[:3, 3]) @ box_pose[:3, :3]
     i, j = AXIS[c["box_axes"]["width"]], AXIS[c["box_axes"]["approach_face"][1]]
     k = 3 - i - j
@@ -113,7 +161,7 @@ def _keeps_edge_margin(c: dict[str, Any], box: dict[str, Any]) -> bool:
         if role in answer["roles"]:
             along = in_box[f, k] - c["slide"] * o_y[k]
             margin = min(size[j] / 2 - abs(in_box[f, j]), size[k] / 2 - abs(along))
-            if margin < RADII[f] - TOL:
+            if margin < radii[f] - TOL:
                 return False
     return True
 

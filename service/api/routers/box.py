@@ -45,30 +45,32 @@ async def grasp_box(request: Request, state: StateDep) -> Response:
     execution = None if asked is None else execution_over(tables[0].model, asked)
     dedupe = body.symmetric == "dedupe"
 
-    def each_type() -> list[list[BoxGrasp] | BoxRefusal]:
-        return [
-            box_grasps(
-                table,
-                box,
-                support=support,
-                max_candidates=body.max_candidates,
-                dedupe=dedupe,
-                execution=execution,
-            )
-            for table in tables
-        ]
+    def each_type() -> tuple[list[tuple[GraspTable, BoxGrasp]], list[str], int]:
+        """The types' grasps in the order tried, until ``max_candidates`` are found (a later
+        type could only follow them); the refusals of the types that gave none; how many
+        types were searched."""
+        ranked: list[tuple[GraspTable, BoxGrasp]] = []
+        refusals = []
+        searched = 0
+        for table in tables:
+            wanted = body.max_candidates - len(ranked)
+            if wanted <= 0:
+                break
+            found = box_grasps(table, box, support=support, max_candidates=wanted,
+                               dedupe=dedupe, execution=execution)  # fmt: skip
+            searched += 1
+            if isinstance(found, BoxRefusal):
+                refusals.append(
+                    f"{table.grasp_type}: {found.message}" if len(tables) > 1 else found.message
+                )
+            else:
+                ranked.extend((table, c) for c in found)
+        return ranked, refusals, searched
 
-    results = await state.run_heavy(each_type)
-    pairs = zip(tables, results, strict=True)
-    ranked = [(t, c) for t, r in pairs if isinstance(r, list) for c in r]
+    ranked, refusals, searched = await state.run_heavy(each_type)
     if not ranked:
-        why = "; ".join(
-            f"{t.grasp_type}: {r.message}" if len(tables) > 1 else r.message
-            for t, r in zip(tables, results, strict=True)
-            if isinstance(r, BoxRefusal)
-        )
-        raise ApiError(422, "ungraspable", why)
-    return json_response(_ranked(ranked[: body.max_candidates], len(tables)))
+        raise ApiError(422, "ungraspable", "; ".join(refusals))
+    return json_response(_ranked(ranked, searched))
 
 
 def _ranked(ranked: list[tuple[GraspTable, BoxGrasp]], n_types: int) -> dict[str, Any]:
