@@ -1,7 +1,8 @@
-"""Ranked grasps of a box (``service.core.box.grasps``) against one table answer, on the default
-build, and optionally a figure of one box's ranked candidates. Run from the repository root::
+"""Ranked grasps of a box (``service.core.box.grasps``) against one table answer, per grasp
+type on the hand's shipped table sets, and optionally a figure of one box's ranked planar
+candidates. Run from the repository root::
 
-    .venv/bin/python bench/bench_box.py [--boxes 200] [--plot docs/figures/box_candidates.png]
+    .venv/bin/python bench/bench_box.py [--hand allegro_right] [--boxes 200] [--plot F.png]
 """
 
 from __future__ import annotations
@@ -18,14 +19,13 @@ from scipy.spatial.transform import Rotation
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import perf_record
-from bench_http import build_table
+from bench_box_types import shipped_tables
 
 from service.api.wire import answer_json
 from service.core.box.grasps import Box, BoxRefusal, Support, box_grasps
 from service.core.grasp import table_grasp
 from service.core.kinematics.tree import collision_geometry
 from service.core.table.grasp_table import GraspTable
-from service.store import db, repository
 
 EXAMPLE = Box(np.array([0.03, 0.1, 0.16]), np.eye(3), np.array([0.0, 0.0, 0.08]))
 TABLE_TOP = Support(np.array([0.0, 0.0, 1.0]), 0.0)
@@ -82,48 +82,46 @@ def plot(table: GraspTable, path: str) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--hand", default="allegro_right")
     parser.add_argument("--boxes", type=int, default=200)
     parser.add_argument("--plot", help="write the ranked candidates of one box here")
     parser.add_argument(perf_record.NO_RECORD, action="store_true", help=perf_record.NO_RECORD_HELP)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        url = f"sqlite:///{Path(tmp) / 'bench.db'}"
-        version = build_table(url, 0.001)
-        with db.make_session_factory(db.make_engine(url))() as session:
-            table = GraspTable.from_store(
-                repository.get_table_set(session, version),
-                repository.load_regions(session, version),
-            )
+        tables = shipped_tables(args.hand, tmp)
     rng = np.random.default_rng(0)
     boxes = [
         Box(rng.uniform(0.02, 0.16, 3), Rotation.random(random_state=rng).as_matrix(), np.zeros(3))
         for _ in range(args.boxes)
     ]
-    box_grasps(table, boxes[0])  # compile and warm
-    answer_json(table_grasp(table, 0.03, 0.05))
-    # One table answer timed beside each box, so that both see the same machine (a shared
-    # virtual machine's speed drifts within minutes): the ratio is the figure.
-    for label, support in (("no support", None), ("a support plane", TABLE_TOP)):
-        times, one, answered = [], [], 0
-        for box in boxes:
-            placed = Box(box.size, box.rot, np.array([0, 0, np.abs(box.rot[2]) @ box.size / 2]))
-            t0 = time.perf_counter()
-            result = box_grasps(table, placed, support=support)
-            times.append(time.perf_counter() - t0)
-            answered += not isinstance(result, BoxRefusal)
-            for _ in range(3):
+    print(f"{args.hand}: the shipped sets of {', '.join(tables)}")
+    for kind, table in tables.items():
+        box_grasps(table, boxes[0])  # compile and warm
+        answer_json(table_grasp(table, 0.03, 0.05))
+        # One table answer timed beside each box, so that both see the same machine (a shared
+        # virtual machine's speed drifts within minutes): the ratio is the figure.
+        for label, support in (("no support", None), ("a support plane", TABLE_TOP)):
+            times, one, answered = [], [], 0
+            for box in boxes:
+                centre = np.array([0, 0, np.abs(box.rot[2]) @ box.size / 2])
+                placed = Box(box.size, box.rot, centre)
                 t0 = time.perf_counter()
-                answer_json(table_grasp(table, 0.03, 0.05))
-                one.append(time.perf_counter() - t0)
-        ratio = np.median(times) / np.median(one)
-        print(
-            f"box_grasps, {label}: median {1e3 * np.median(times):.2f} ms, p99 "
-            f"{1e3 * np.percentile(times, 99):.2f} ms; {answered}/{len(boxes)} boxes graspable; "
-            f"one /grasp table answer with its JSON beside it: median "
-            f"{1e6 * np.median(one):.1f} us; ratio {ratio:.1f}x"
-        )
+                result = box_grasps(table, placed, support=support)
+                times.append(time.perf_counter() - t0)
+                answered += not isinstance(result, BoxRefusal)
+                for _ in range(3):
+                    t0 = time.perf_counter()
+                    answer_json(table_grasp(table, 0.03, 0.05))
+                    one.append(time.perf_counter() - t0)
+            ratio = np.median(times) / np.median(one)
+            print(
+                f"{kind:>6}, {label}: box_grasps median {1e3 * np.median(times):.2f} ms, p99 "
+                f"{1e3 * np.percentile(times, 99):.2f} ms; {answered}/{len(boxes)} boxes "
+                f"graspable; one /grasp table answer of the same set with its JSON beside it: "
+                f"median {1e6 * np.median(one):.1f} us; ratio {ratio:.1f}x"
+            )
     if args.plot:
-        plot(table, args.plot)
+        plot(tables["planar"], args.plot)
 
 
 if __name__ == "__main__":

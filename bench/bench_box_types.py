@@ -66,7 +66,7 @@ def _boxes(n: int, seed: int) -> list[tuple[str, Box]]:
     return out
 
 
-def _tables(hand: str, scratch: str) -> dict[str, GraspTable]:
+def shipped_tables(hand: str, scratch: str) -> dict[str, GraspTable]:
     url = f"sqlite:///{scratch}/bench.db"
     db.upgrade_to_head(url)
     factory = db.make_session_factory(db.make_engine(url))
@@ -91,7 +91,7 @@ def main() -> None:
     parser.add_argument(perf_record.NO_RECORD, action="store_true", help=perf_record.NO_RECORD_HELP)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as scratch:
-        tables = _tables(args.hand, scratch)
+        tables = shipped_tables(args.hand, scratch)
     kinds = [k for k in DEFAULT_ORDER if k in tables]
     missing = [k for k in DEFAULT_ORDER if k not in tables]
     print(f"{args.hand}: shipped sets of {', '.join(kinds)}" + (
