@@ -82,8 +82,7 @@ if ((${#missing[@]})); then
   command -v apt-get >/dev/null 2>&1 || die "apt-get not found; install ${missing[*]} by hand"
   [[ $(id -u) -eq 0 ]] || die "installing ${missing[*]} needs root"
   log "apt-get update && apt-get install -y ${missing[*]}"
-  apt-get update -q >&2
-  DEBIAN_FRONTEND=noninteractive apt-get install -y -q "${missing[@]}" >&2
+  "$repo_root/scripts/apt-install.sh" "${missing[@]}" >&2
 else
   log "packages podman runc uidmap debootstrap: already installed"
 fi

@@ -26,9 +26,7 @@ if [ "$(id -u)" != "0" ] || ! command -v apt-get >/dev/null 2>&1; then
   exit 1
 fi
 echo "ensure-chromium: installing Debian's chromium; apt's output is in $log" >&2
-if ! { apt-get update -qq \
-       && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium
-     } > "$log" 2>&1; then
+if ! "$(dirname "$0")/apt-install.sh" --no-install-recommends chromium > "$log" 2>&1; then
   tail -n 20 "$log" >&2
   echo "ensure-chromium: installing chromium failed; the whole log is $log" >&2
   exit 1

@@ -3,7 +3,7 @@
 # Needs root and Debian's packages; prints nothing and exits 1 where it cannot.
 set -euo pipefail
 if ! command -v pg_ctlcluster >/dev/null 2>&1; then
-  { apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q postgresql; } >&2
+  "$(dirname "$0")/apt-install.sh" postgresql >&2
 fi
 version=$(ls /etc/postgresql | sort -n | tail -n 1)
 pg_ctlcluster "$version" main start >&2 2>/dev/null || true

@@ -3,6 +3,24 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/ensure-venv.sh dev
+# The whole suite: the container tests' engine and images are set up in the background while
+# the rest sets up and the first tests run (tests/container/prebuild.py); those tests wait for
+# them, and the images go when this script ends.
+if [ "$#" -eq 0 ] && [ -z "${GRASP_CONTAINER_IMAGE:-}" ] && [ -z "${GRASP_CONTAINER_PREBUILD:-}" ]; then
+  GRASP_CONTAINER_PREBUILD=$(mktemp -d "${TMPDIR:-/tmp}/grasp-prebuild.XXXXXX")
+  export GRASP_CONTAINER_PREBUILD
+  # its own process group (setsid), so that an early end stops its builds too
+  setsid bash -c '.venv/bin/python tests/container/prebuild.py "$1" > "$1/log" 2>&1
+                  echo $? > "$1/rc"' prebuild "$GRASP_CONTAINER_PREBUILD" &
+  prebuild_pid=$!
+  finish_prebuild() {
+    kill -- -"$prebuild_pid" 2>/dev/null || true
+    wait "$prebuild_pid" 2>/dev/null || true
+    .venv/bin/python tests/container/prebuild.py --remove "$GRASP_CONTAINER_PREBUILD" || true
+    rm -rf "$GRASP_CONTAINER_PREBUILD"
+  }
+  trap finish_prebuild EXIT
+fi
 # GRASP_TEST_POSTGRES=1 (CI sets it) also tests the store on a local PostgreSQL server.
 if [ "${GRASP_TEST_POSTGRES:-0}" = "1" ] && [ -z "${GRASP_TEST_POSTGRES_URL:-}" ]; then
   GRASP_TEST_POSTGRES_URL=$(scripts/postgres-test-server.sh)

@@ -32,9 +32,12 @@ from service.settings import Settings
 HERE = Path(__file__).resolve().parent
 REPO_ROOT = HERE.parents[1]
 COMPOSE_FILE = REPO_ROOT / "compose.yaml"
-STANDIN_TAG = "localhost/grasp-postgres-standin:bookworm"
 READY_TIMEOUT_S = 900.0  # generous: a first start imports the shipped sets, or builds them
 DB_TIMEOUT_S = 120.0
+# The image is there before the tests start: the compose test can run on a worker of its own.
+IMAGES_READY = bool(
+    os.environ.get("GRASP_CONTAINER_PREBUILD") or os.environ.get("GRASP_CONTAINER_IMAGE")
+)
 DEFAULT_HAND = Settings.model_fields["default_hand"].default
 
 
@@ -76,37 +79,12 @@ def _compose_command(engine: Any) -> list[str]:
     return [tool]
 
 
-def _postgres_image(engine: Any) -> str:
-    given = os.environ.get("GRASP_POSTGRES_IMAGE")
-    if given:
-        return given
-    # The build arguments without the host's certificate store mounted read-only (it is there
-    # for pip; Debian's ssl-cert, which postgresql needs, writes into /etc/ssl/certs).
-    args, build_args = list(engine.build_args), []
-    while args:
-        arg = args.pop(0)
-        if arg in ("-v", "--volume") and args and args[0].startswith("/etc/ssl/certs:"):
-            args.pop(0)
-        else:
-            build_args.append(arg)
-    start = time.monotonic()
-    proc = subprocess.run(
-        [*engine.prefix, "build", *build_args, "-t", STANDIN_TAG, str(HERE / "postgres")],
-        env=engine.environ(),
-        capture_output=True,
-        text=True,
-        timeout=900,
-        check=False,
-    )
-    assert proc.returncode == 0, "stand-in build failed:\n" + (proc.stdout + proc.stderr)[-4000:]
-    print(f"PostgreSQL stand-in {STANDIN_TAG} ready in {time.monotonic() - start:.1f} s")
-    return STANDIN_TAG
-
-
 @pytest.mark.container
-def test_compose_two_replicas_share_one_postgres_store(engine: Any, image: str) -> None:
+def test_compose_two_replicas_share_one_postgres_store(
+    engine: Any, image: str, postgres_image: str
+) -> None:
     compose = _compose_command(engine)
-    postgres = _postgres_image(engine)
+    postgres = postgres_image
     project = f"grasp-compose-test-{uuid.uuid4().hex[:8]}"
     ports = [_free_port(), _free_port()]
     env = {

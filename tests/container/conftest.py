@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
-import subprocess
 import sys
-import time
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
@@ -15,6 +13,7 @@ from typing import Any
 import pytest
 
 HERE = Path(__file__).resolve().parent
+STANDIN_TAG = "localhost/grasp-postgres-standin:bookworm"
 REPO_ROOT = HERE.parents[1]
 
 # engine.py beside this file, loaded by path so that no import mode or package layout matters.
@@ -25,8 +24,25 @@ sys.modules[_spec.name] = engine_mod
 _spec.loader.exec_module(engine_mod)
 
 
+# Set by scripts/test.sh: tests/container/prebuild.py builds the images there in the background.
+PREBUILD = os.environ.get("GRASP_CONTAINER_PREBUILD")
+
+
+def _prebuilt() -> dict[str, Any]:
+    assert PREBUILD is not None
+    try:
+        return engine_mod.prebuilt(Path(PREBUILD))
+    except engine_mod.BuildFailed as exc:
+        pytest.fail(str(exc))
+
+
 @pytest.fixture(scope="session")
 def engine() -> Any:
+    if PREBUILD:
+        result = _prebuilt()
+        if "unavailable" in result:
+            pytest.skip(result["unavailable"])
+        return engine_mod.engine_from(result["engine"])
     try:
         return engine_mod.detect()
     except engine_mod.EngineUnavailable as exc:
@@ -35,27 +51,48 @@ def engine() -> Any:
 
 @pytest.fixture(scope="session")
 def image(engine: Any) -> Iterator[str]:
-    """GRASP_CONTAINER_IMAGE, or the Dockerfile built from GRASP_CONTAINER_CONTEXT (default:
-    the repository), removed after the session (its build cache layers stay)."""
+    """GRASP_CONTAINER_IMAGE, the image prebuild.py built (GRASP_CONTAINER_PREBUILD; scripts/
+    test.sh removes it), or the Dockerfile built from GRASP_CONTAINER_CONTEXT (default: the
+    repository), removed after the session (its build cache layers stay)."""
     given = os.environ.get("GRASP_CONTAINER_IMAGE")
     if given:
         yield given
         return
+    if PREBUILD:
+        result = _prebuilt()
+        if "failed" in result and "image" not in result:
+            pytest.fail(result["failed"])
+        yield result["image"]
+        return
     context = Path(os.environ.get("GRASP_CONTAINER_CONTEXT", str(REPO_ROOT)))
     tag = f"localhost/grasp-service-test:{uuid.uuid4().hex[:10]}"
-    start = time.monotonic()
-    proc = subprocess.run(
-        engine.build_argv("-t", tag, "-f", str(context / "Dockerfile"), str(context)),
-        env=engine.environ(),
-        capture_output=True,
-        text=True,
-        timeout=1800,
-        check=False,
-    )
-    output = proc.stdout + proc.stderr
-    assert proc.returncode == 0, "image build failed:\n" + output[-6000:]
-    print(f"image {tag} built in {time.monotonic() - start:.1f} s with {engine.name}")
+    try:
+        seconds = engine_mod.build_service_image(engine, tag, context)
+    except engine_mod.BuildFailed as exc:
+        pytest.fail(f"image build failed: {exc}")
+    print(f"image {tag} built in {seconds:.1f} s with {engine.name}")
     try:
         yield tag
     finally:
         engine.run("rmi", "-f", tag, check=False)
+
+
+@pytest.fixture(scope="session")
+def postgres_image(engine: Any) -> str:
+    """GRASP_POSTGRES_IMAGE, the stand-in prebuild.py built, or the stand-in built now
+    (tests/container/postgres/: Debian's postgresql on the service's base image)."""
+    given = os.environ.get("GRASP_POSTGRES_IMAGE")
+    if given:
+        return given
+    if PREBUILD:
+        result = _prebuilt()
+        if "postgres" not in result:
+            pytest.fail(result.get("failed", "prebuild.py built no PostgreSQL stand-in"))
+        return str(result["postgres"])
+    tag = STANDIN_TAG
+    try:
+        seconds = engine_mod.build_postgres_standin(engine, tag)
+    except engine_mod.BuildFailed as exc:
+        pytest.fail(f"stand-in build failed: {exc}")
+    print(f"PostgreSQL stand-in {tag} ready in {seconds:.1f} s")
+    return tag

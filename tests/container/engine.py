@@ -9,15 +9,24 @@ and builds what is missing). This module runs the script and turns its settings 
 
 from __future__ import annotations
 
+import json
 import os
 import shlex
 import subprocess
 import sys
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 SETUP_SCRIPT = REPO_ROOT / "scripts" / "container-runtime.sh"
+POSTGRES_CONTEXT = Path(__file__).resolve().parent / "postgres"
+BUILD_TIMEOUT_S = 1800
+
+
+class BuildFailed(RuntimeError):
+    """An image did not build; the message ends with the build's output."""
 
 
 class EngineUnavailable(RuntimeError):
@@ -98,6 +107,70 @@ def detect(timeout: float = 900.0) -> Engine:
         raise EngineUnavailable(f"{SETUP_SCRIPT.name} printed no {exc}: {proc.stdout!r}") from exc
     env = {"CONTAINERS_CONF": settings["CONTAINERS_CONF"]} if "CONTAINERS_CONF" in settings else {}
     return Engine(name=name, prefix=prefix, build_args=build_args, env=env)
+
+
+def engine_from(fields: dict[str, Any]) -> Engine:
+    """The Engine of ``dataclasses.asdict(engine)`` (as tests/container/prebuild.py stores it)."""
+    return Engine(
+        name=fields["name"],
+        prefix=tuple(fields["prefix"]),
+        build_args=tuple(fields["build_args"]),
+        env=dict(fields["env"]),
+    )
+
+
+def prebuilt(folder: Path, timeout: float = BUILD_TIMEOUT_S) -> dict[str, Any]:
+    """The result of tests/container/prebuild.py in ``folder`` once it has finished (scripts/
+    test.sh writes ``rc`` when the process ends, however it ends)."""
+    deadline = time.monotonic() + timeout
+    while not (folder / "rc").exists():
+        if time.monotonic() > deadline:
+            raise BuildFailed(f"the images were not built within {timeout:.0f} s ({folder})")
+        time.sleep(1.0)
+    result = folder / "result.json"
+    if not result.exists():
+        log = folder / "log"
+        tail = log.read_text()[-6000:] if log.exists() else "(no log)"
+        rc = (folder / "rc").read_text().strip()
+        raise BuildFailed(f"prebuild.py exited {rc} without a result:\n{tail}")
+    loaded: dict[str, Any] = json.loads(result.read_text())
+    return loaded
+
+
+def _build(engine: Engine, build_args: list[str], *args: str) -> float:
+    """``build`` with ``build_args`` and ``args``: its time in seconds, or BuildFailed."""
+    start = time.monotonic()
+    proc = subprocess.run(
+        [*engine.prefix, "build", *build_args, *args],
+        env=engine.environ(),
+        capture_output=True,
+        text=True,
+        timeout=BUILD_TIMEOUT_S,
+        check=False,
+    )
+    if proc.returncode != 0:
+        raise BuildFailed(f"{shlex.join(args)} failed:\n" + (proc.stdout + proc.stderr)[-6000:])
+    return time.monotonic() - start
+
+
+def build_service_image(engine: Engine, tag: str, context: Path = REPO_ROOT) -> float:
+    """The Dockerfile of ``context`` built as ``tag``; seconds taken."""
+    return _build(engine, list(engine.build_args), "-t", tag, "-f", str(context / "Dockerfile"),
+                  str(context))  # fmt: skip
+
+
+def build_postgres_standin(engine: Engine, tag: str) -> float:
+    """The PostgreSQL stand-in of tests/container/postgres built as ``tag``; seconds taken."""
+    # The build arguments without the host's certificate store mounted read-only (it is there
+    # for pip; Debian's ssl-cert, which postgresql needs, writes into /etc/ssl/certs).
+    args, build_args = list(engine.build_args), []
+    while args:
+        arg = args.pop(0)
+        if arg in ("-v", "--volume") and args and args[0].startswith("/etc/ssl/certs:"):
+            args.pop(0)
+        else:
+            build_args.append(arg)
+    return _build(engine, build_args, "-t", tag, str(POSTGRES_CONTEXT))
 
 
 def main() -> int:
