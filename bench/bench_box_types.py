@@ -106,12 +106,14 @@ def main() -> None:
     lifted = {k: [0, 0] for k in kinds}  # each type's own first candidate
     lifted_first = [0, 0]  # the first answer in the default order
     lift = LiftParams(mass=args.mass)
-    household = []
+    household, refused = [], []
     for name, box in boxes:
-        found, lift_reason = {}, ""
+        found, lift_reason, why = {}, "", {}
         for kind in kinds:
             result = box_grasps(tables[kind], box, support=TABLE, max_candidates=1)
-            if not isinstance(result, BoxRefusal):
+            if isinstance(result, BoxRefusal):
+                why[kind] = result.message
+            else:
                 answered[kind] += 1
                 found[kind] = result[0]
                 check = lift_check(
@@ -125,6 +127,8 @@ def main() -> None:
                     lifted_first[1] += 1
                     lift_reason = check.reason
         first = next((k for k in kinds if k in found), None)
+        if first is None:
+            refused.append(f"  {name:14s} " + "; ".join(f"{k}: {m}" for k, m in why.items()))
         if first is not None:
             first_of[name] = first
             c = found[first]
@@ -163,6 +167,8 @@ def main() -> None:
               f"({100 * ok / checked:.1f}%)")  # fmt: skip
     print("household objects, the type answering first:")
     print("\n".join(household))
+    print(f"refused by every type ({len(refused)}), and why:")
+    print("\n".join(refused))
 
 
 if __name__ == "__main__":

@@ -28,10 +28,10 @@ _spec.loader.exec_module(engine_mod)
 PREBUILD = os.environ.get("GRASP_CONTAINER_PREBUILD")
 
 
-def _prebuilt() -> dict[str, Any]:
+def _prebuilt(needs: str) -> dict[str, Any]:
     assert PREBUILD is not None
     try:
-        return engine_mod.prebuilt(Path(PREBUILD))
+        return engine_mod.prebuilt(Path(PREBUILD), needs)
     except engine_mod.BuildFailed as exc:
         pytest.fail(str(exc))
 
@@ -39,7 +39,7 @@ def _prebuilt() -> dict[str, Any]:
 @pytest.fixture(scope="session")
 def engine() -> Any:
     if PREBUILD:
-        result = _prebuilt()
+        result = _prebuilt("engine")
         if "unavailable" in result:
             pytest.skip(result["unavailable"])
         return engine_mod.engine_from(result["engine"])
@@ -59,9 +59,9 @@ def image(engine: Any) -> Iterator[str]:
         yield given
         return
     if PREBUILD:
-        result = _prebuilt()
-        if "failed" in result and "image" not in result:
-            pytest.fail(result["failed"])
+        result = _prebuilt("image")
+        if "image" not in result:
+            pytest.fail(result.get("failed", "prebuild.py ended before the image was built"))
         yield result["image"]
         return
     context = Path(os.environ.get("GRASP_CONTAINER_CONTEXT", str(REPO_ROOT)))
@@ -85,7 +85,7 @@ def postgres_image(engine: Any) -> str:
     if given:
         return given
     if PREBUILD:
-        result = _prebuilt()
+        result = _prebuilt("postgres")
         if "postgres" not in result:
             pytest.fail(result.get("failed", "prebuild.py built no PostgreSQL stand-in"))
         return str(result["postgres"])

@@ -119,22 +119,26 @@ def engine_from(fields: dict[str, Any]) -> Engine:
     )
 
 
-def prebuilt(folder: Path, timeout: float = BUILD_TIMEOUT_S) -> dict[str, Any]:
-    """The result of tests/container/prebuild.py in ``folder`` once it has finished (scripts/
-    test.sh writes ``rc`` when the process ends, however it ends)."""
+def prebuilt(folder: Path, needs: str, timeout: float = BUILD_TIMEOUT_S) -> dict[str, Any]:
+    """The result of tests/container/prebuild.py in ``folder`` once it holds ``needs`` (or says
+    why it never will), or once the process has ended (scripts/test.sh writes ``rc`` then,
+    however it ends)."""
     deadline = time.monotonic() + timeout
-    while not (folder / "rc").exists():
-        if time.monotonic() > deadline:
-            raise BuildFailed(f"the images were not built within {timeout:.0f} s ({folder})")
-        time.sleep(1.0)
     result = folder / "result.json"
-    if not result.exists():
-        log = folder / "log"
-        tail = log.read_text()[-6000:] if log.exists() else "(no log)"
-        rc = (folder / "rc").read_text().strip()
-        raise BuildFailed(f"prebuild.py exited {rc} without a result:\n{tail}")
-    loaded: dict[str, Any] = json.loads(result.read_text())
-    return loaded
+    while True:
+        ended = (folder / "rc").exists()  # before reading: a result written before it is final
+        if result.exists():
+            loaded: dict[str, Any] = json.loads(result.read_text())
+            if ended or needs in loaded or {"failed", "unavailable"} & loaded.keys():
+                return loaded
+        elif ended:
+            log = folder / "log"
+            tail = log.read_text()[-6000:] if log.exists() else "(no log)"
+            rc = (folder / "rc").read_text().strip()
+            raise BuildFailed(f"prebuild.py exited {rc} without a result:\n{tail}")
+        if time.monotonic() > deadline:
+            raise BuildFailed(f"no {needs} within {timeout:.0f} s ({folder})")
+        time.sleep(1.0)
 
 
 def _build(engine: Engine, build_args: list[str], *args: str) -> float:

@@ -8,9 +8,9 @@ build the images themselves (tests/container/conftest.py, GRASP_CONTAINER_PREBUI
     python tests/container/prebuild.py DIR            # build; DIR/result.json says what
     python tests/container/prebuild.py --remove DIR   # remove the images it built
 
-result.json: {"engine": ..., "image": tag, "postgres": tag} once both are built;
-{"unavailable": why} where no engine can run (the tests skip); {"engine": ..., "failed": the
-build's output} where a build failed (the tests fail with it).
+result.json, rewritten as each part is ready: {"engine": ...}, then with "image": its tag, then
+with "postgres": the stand-in's tag; {"unavailable": why} where no engine can run (the tests
+skip); with "failed": the build's output where a build failed (the tests fail with it).
 """
 
 from __future__ import annotations
@@ -29,28 +29,36 @@ import engine as engine_mod  # this folder, by path: no package import
 RESULT = "result.json"
 
 
-def build(out: Path) -> int:
-    try:
-        engine = engine_mod.detect()
-    except engine_mod.EngineUnavailable as exc:
-        result: dict[str, object] = {"unavailable": str(exc)}
-    else:
-        result = {"engine": dataclasses.asdict(engine)}
-        suffix = uuid.uuid4().hex[:10]
-        image = f"localhost/grasp-service-test:{suffix}"
-        postgres = f"localhost/grasp-postgres-standin:{suffix}"
-        try:
-            seconds = engine_mod.build_service_image(engine, image)
-            print(f"image {image} built in {seconds:.1f} s with {engine.name}", flush=True)
-            result["image"] = image
-            seconds = engine_mod.build_postgres_standin(engine, postgres)
-            print(f"PostgreSQL stand-in {postgres} built in {seconds:.1f} s", flush=True)
-            result["postgres"] = postgres
-        except (engine_mod.BuildFailed, OSError) as exc:
-            result["failed"] = str(exc)
+def _write(out: Path, result: dict[str, object]) -> None:
     tmp = out / (RESULT + ".tmp")
     tmp.write_text(json.dumps(result))
     tmp.replace(out / RESULT)  # whole or absent: a reader never sees half of it
+
+
+def build(out: Path) -> int:
+    """The engine, then the service's image, then the PostgreSQL stand-in, result.json
+    rewritten after each (the lifecycle test needs only the image)."""
+    try:
+        engine = engine_mod.detect()
+    except engine_mod.EngineUnavailable as exc:
+        _write(out, {"unavailable": str(exc)})
+        return 0
+    result: dict[str, object] = {"engine": dataclasses.asdict(engine)}
+    _write(out, result)
+    suffix = uuid.uuid4().hex[:10]
+    image = f"localhost/grasp-service-test:{suffix}"
+    postgres = f"localhost/grasp-postgres-standin:{suffix}"
+    try:
+        seconds = engine_mod.build_service_image(engine, image)
+        print(f"image {image} built in {seconds:.1f} s with {engine.name}", flush=True)
+        result["image"] = image
+        _write(out, result)
+        seconds = engine_mod.build_postgres_standin(engine, postgres)
+        print(f"PostgreSQL stand-in {postgres} built in {seconds:.1f} s", flush=True)
+        result["postgres"] = postgres
+    except (engine_mod.BuildFailed, OSError) as exc:
+        result["failed"] = str(exc)
+    _write(out, result)
     return 0
 
 
