@@ -21,6 +21,10 @@ if [ "$#" -eq 0 ] && [ -z "${GRASP_CONTAINER_IMAGE:-}" ] && [ -z "${GRASP_CONTAI
   }
   trap finish_prebuild EXIT
 fi
+# The request path's kernels compile into numba's cache beside the lint and type checks (the
+# suite's own start would compile them otherwise, tests/conftest.py, before any test runs).
+.venv/bin/python -m service.core.warmup > /dev/null &
+warm_pid=$!
 # GRASP_TEST_POSTGRES=1 (CI sets it) also tests the store on a local PostgreSQL server.
 if [ "${GRASP_TEST_POSTGRES:-0}" = "1" ] && [ -z "${GRASP_TEST_POSTGRES_URL:-}" ]; then
   GRASP_TEST_POSTGRES_URL=$(scripts/postgres-test-server.sh)
@@ -33,4 +37,5 @@ fi
 .venv/bin/ruff check .
 .venv/bin/ruff format --check .
 .venv/bin/mypy service offline
+wait "$warm_pid"
 .venv/bin/python -m pytest -n 2 --dist loadfile --no-loadscope-reorder --durations=25 "$@"
