@@ -21,15 +21,20 @@ from __future__ import annotations
 import importlib.util
 import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from alembic import command
-from alembic.config import Config
-from alembic.runtime.migration import MigrationContext
-from alembic.script import ScriptDirectory
-from sqlalchemy import Engine, create_engine, event
+from sqlalchemy import Engine, create_engine, event, text
 from sqlalchemy.engine import URL, make_url
+from sqlalchemy.exc import DBAPIError
 from sqlalchemy.orm import Session, sessionmaker
+
+if TYPE_CHECKING:
+    from alembic.config import Config
+
+# The newest revision in migrations/versions/ (tests/store/test_migrations.py checks it against
+# Alembic's own head). A store already at it is not migrated, and Alembic is not imported: a
+# third of a second of a restart, most of it Alembic's own imports.
+HEAD_REVISION = "0005"
 
 DEFAULT_DATABASE_URL = "sqlite:///./grasp.db"
 DATABASE_URL_ENV = "GRASP_DATABASE_URL"
@@ -117,6 +122,8 @@ def alembic_config(url: str | None = None) -> Config:
 
     Without ``url``, ``migrations/env.py`` falls back to ``GRASP_DATABASE_URL``.
     """
+    from alembic.config import Config
+
     config = Config()
     config.set_main_option("script_location", str(migrations_dir()))
     config.set_main_option("path_separator", "os")
@@ -127,22 +134,47 @@ def alembic_config(url: str | None = None) -> Config:
 
 
 def upgrade_to_head(url: str) -> None:
-    """Create or migrate the schema at ``url`` to the newest revision."""
+    """Create or migrate the schema at ``url`` to the newest revision (nothing to do, and no
+    Alembic, where it is at :data:`HEAD_REVISION` already)."""
+    if _stored_revisions(url) == [HEAD_REVISION]:
+        return
+    from alembic import command
+
     command.upgrade(alembic_config(url), "head")
+
+
+def _stored_revisions(url: str) -> list[str] | None:
+    """The revisions in Alembic's version table at ``url``; None where it has none (a new
+    store) or cannot be read, which leaves the decision to Alembic."""
+    engine = make_engine(url)
+    try:
+        with engine.connect() as connection:
+            rows = connection.execute(text("SELECT version_num FROM alembic_version"))
+            return sorted(str(r[0]) for r in rows)
+    except DBAPIError:
+        return None
+    finally:
+        engine.dispose()
 
 
 def downgrade(url: str, rev: str) -> None:
     """Migrate the schema at ``url`` down to revision ``rev`` (``"base"``: drop everything)."""
+    from alembic import command
+
     command.downgrade(alembic_config(url), rev)
 
 
 def head_revision() -> str | None:
-    """The newest revision shipped with the code."""
+    """The newest revision shipped with the code, as Alembic finds it."""
+    from alembic.script import ScriptDirectory
+
     return ScriptDirectory.from_config(alembic_config()).get_current_head()
 
 
 def current_revision(url: str) -> str | None:
     """The revision the schema at ``url`` is at (None: not migrated)."""
+    from alembic.runtime.migration import MigrationContext
+
     engine = make_engine(url)
     try:
         with engine.connect() as connection:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import hashlib
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -62,6 +64,29 @@ def test_migrated_schema_matches_models(url: str) -> None:
         differences = compare_metadata(context, Base.metadata)
     engine.dispose()
     assert differences == []
+
+
+def test_the_head_the_code_names_is_alembics(url: str) -> None:
+    assert db.head_revision() == db.HEAD_REVISION
+
+
+def _upgrade_imports_alembic(url: str) -> bool:
+    """Whether ``db.upgrade_to_head(url)``, in a fresh interpreter, imported Alembic."""
+    code = (
+        "import sys; from service.store import db; "
+        f"db.upgrade_to_head({url!r}); print('alembic' in sys.modules)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout
+    return out.strip() == "True"
+
+
+def test_a_store_behind_the_head_is_migrated_and_one_at_it_is_left_alone(url: str) -> None:
+    command.upgrade(db.alembic_config(url), "0004")
+    assert _upgrade_imports_alembic(url)  # behind: migrated by Alembic
+    assert db.current_revision(url) == db.HEAD_REVISION
+    assert not _upgrade_imports_alembic(url)  # at the head: a query, no Alembic
 
 
 def test_one_linear_history() -> None:
