@@ -31,6 +31,7 @@ SECTIONS = {  # section: what its script measures
     "bench_box": "ranked grasps of a box against one table answer",
     "bench_box_types": "boxes on a table answered per grasp type, and their first grasps held",
     "bench_build": "build cost against grid size",
+    "bench_continuity": "how far the wrist moves per small step of the size, and on which seams",
     "bench_cancel": "how fast a cancel ends a real build, and what is left",
     "bench_core": "configurations, optimal searches and the table path, in process",
     "bench_first_run": "time to ready of `scripts/serve.sh`, from a fresh clone and restarted",
