@@ -1,6 +1,6 @@
 """Ranked grasps of a box (``service.core.box.grasps``) against one table answer, per grasp
-type on the hand's shipped table sets, and optionally a figure of one box's ranked planar
-candidates. Run from the repository root::
+type on the hand's shipped table sets, and optionally a figure of one box's ranked
+candidates (its first type's). Run from the repository root::
 
     .venv/bin/python bench/bench_box.py [--hand allegro_right] [--boxes 200] [--plot F.png]
 """
@@ -24,6 +24,7 @@ from bench_box_types import shipped_tables
 from service.api.wire import answer_json
 from service.core.box.grasps import Box, BoxRefusal, Support, box_grasps
 from service.core.grasp import table_grasp
+from service.core.hand.roles import DEFAULT_ORDER
 from service.core.kinematics.tree import collision_geometry
 from service.core.table.grasp_table import GraspTable
 
@@ -94,8 +95,10 @@ def main() -> None:
         Box(rng.uniform(0.02, 0.16, 3), Rotation.random(random_state=rng).as_matrix(), np.zeros(3))
         for _ in range(args.boxes)
     ]
-    print(f"{args.hand}: the shipped sets of {', '.join(tables)}")
-    for kind, table in tables.items():
+    print(f"{args.hand}: the shipped sets of {', '.join(k for k in DEFAULT_ORDER if k in tables)}")
+    kinds = [k for k in DEFAULT_ORDER if k in tables]
+    for kind in kinds:
+        table = tables[kind]
         box_grasps(table, boxes[0])  # compile and warm
         answer_json(table_grasp(table, 0.03, 0.05))
         # One table answer timed beside each box, so that both see the same machine (a shared
@@ -121,7 +124,7 @@ def main() -> None:
                 f"median {1e6 * np.median(one):.1f} us; ratio {ratio:.1f}x"
             )
     if args.plot:
-        plot(tables["planar"], args.plot)
+        plot(tables[kinds[0]], args.plot)
 
 
 if __name__ == "__main__":

@@ -8,7 +8,8 @@ steps. A step counts where the table answers both of its sizes (a valid configur
 where the service refines). For each step: the wrist's move (the root link's origin in O), and
 whether its sizes lie in different regions (a region seam). Reported per grasp type: the steps,
 those across a seam, those moving the wrist by more than ``--jump``, how many of those lie on a
-seam, the sizes the service had to refine, and the largest moves. Run from the repository
+seam, those turning the wrist by more than 5°, the sizes the service had to refine, and the
+largest moves with the wrist's turn and the largest joint change of each. Run from the repository
 root::
 
     .venv/bin/python bench/bench_continuity.py [--hand allegro_right] [--step 0.0005]
@@ -19,6 +20,7 @@ from __future__ import annotations
 import argparse
 import sys
 import tempfile
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import perf_record
 from bench_box_types import shipped_tables
 
+from service.core.hand.roles import DEFAULT_ORDER
 from service.core.solve import layout
 from service.core.solve.ik import is_valid
 from service.core.table.grasp_table import GraspTable, table_configurations
@@ -46,38 +49,52 @@ def _lines(table: GraspTable, spacing: float, step: float) -> list[tuple[np.ndar
     return out
 
 
-def walk(table: GraspTable, spacing: float, step: float, jump: float) -> dict[str, object]:
-    steps = seams = big = big_on_seam = sizes = refined_sizes = 0
-    moves: list[tuple[float, float, float, float, float, int, int]] = []
+@dataclass
+class Walk:
+    steps: int = 0  # steps whose two sizes the table answers
+    seams: int = 0  # of those, across a region seam
+    jumps: int = 0  # moving the wrist by more than the jump
+    jumps_on_seam: int = 0
+    turns: int = 0  # turning the wrist by more than TURN
+    sizes: int = 0  # sizes answered
+    refined: int = 0  # of those, refined by the service
+    largest: list[tuple[float, float, float, str, int, int]] = field(default_factory=list)
+
+
+TURN = np.radians(5.0)
+
+
+def walk(table: GraspTable, spacing: float, step: float, jump: float) -> Walk:
+    out = Walk()
     for heights, widths in _lines(table, spacing, step):
         configs, refined = table_configurations(table, heights, widths, refine=True)
         rows = configs.rows
         valid = is_valid(rows[:, layout.STATUS], rows[:, layout.INLIM], rows[:, layout.HALLOW],
                          heights)  # fmt: skip
         region = table.region_of(heights, widths)
-        sizes += int(valid.sum())
-        refined_sizes += int((refined & valid).sum())
+        out.sizes += int(valid.sum())
+        out.refined += int((refined & valid).sum())
         both = valid[:-1] & valid[1:]
         move = np.linalg.norm(np.diff(configs.wrist_position, axis=0), axis=1)
+        rot = configs.wrist_rotation
+        relative = np.einsum("nji,njk->nik", rot[:-1], rot[1:])  # R_k^T R_k+1
+        cos = (np.trace(relative, axis1=1, axis2=2) - 1.0) / 2.0
+        turn = np.arccos(np.clip(np.nan_to_num(cos, nan=1.0), -1.0, 1.0))
+        joints = np.abs(np.diff(configs.joints, axis=0)).max(axis=1)
         seam = region[:-1] != region[1:]
-        steps += int(both.sum())
-        seams += int((both & seam).sum())
+        out.steps += int(both.sum())
+        out.seams += int((both & seam).sum())
+        out.turns += int((both & (turn > TURN)).sum())
         large = both & (move > jump)
-        big += int(large.sum())
-        big_on_seam += int((large & seam).sum())
+        out.jumps += int(large.sum())
+        out.jumps_on_seam += int((large & seam).sum())
         for k in np.flatnonzero(large):
-            moves.append((float(move[k]), heights[k], widths[k], heights[k + 1], widths[k + 1],
-                          int(region[k]), int(region[k + 1])))  # fmt: skip
-    moves.sort(reverse=True)
-    return {
-        "steps": steps,
-        "seams": seams,
-        "big": big,
-        "big_on_seam": big_on_seam,
-        "sizes": sizes,
-        "refined": refined_sizes,
-        "largest": moves[:5],
-    }
+            sizes = (f"{1000 * heights[k]:.1f} x {1000 * widths[k]:.1f} -> "
+                     f"{1000 * heights[k + 1]:.1f} x {1000 * widths[k + 1]:.1f}")  # fmt: skip
+            out.largest.append((float(move[k]), float(np.degrees(turn[k])), float(joints[k]),
+                                sizes, int(region[k]), int(region[k + 1])))  # fmt: skip
+    out.largest = sorted(out.largest, reverse=True)[:5]
+    return out
 
 
 def main() -> None:
@@ -93,18 +110,18 @@ def main() -> None:
     print(f"{args.hand}: lines every {1000 * args.spacing:g} mm of height and of width, walked "
           f"in {1000 * args.step:g} mm steps; a jump moves the wrist by more than "
           f"{1000 * args.jump:g} mm")  # fmt: skip
-    for kind, table in tables.items():
+    for kind in [k for k in DEFAULT_ORDER if k in tables]:
+        table = tables[kind]
         r = walk(table, args.spacing, args.step, args.jump)
-        steps = int(r["steps"])  # type: ignore[call-overload]
-        share = 100 * int(r["big"]) / max(steps, 1)  # type: ignore[call-overload]
         print(
-            f"{kind:>6} ({len(table.regions)} regions): {steps} steps, {r['seams']} across a "
-            f"region seam, {r['big']} jumps ({share:.2f}%), {r['big_on_seam']} of them on a "
-            f"seam; {r['refined']} of {r['sizes']} sizes refined"
+            f"{kind:>6} ({len(table.regions)} regions): {r.steps} steps, {r.seams} across a "
+            f"region seam, {r.jumps} jumps ({100 * r.jumps / max(r.steps, 1):.2f}%), "
+            f"{r.jumps_on_seam} of them on a seam; {r.turns} steps turn the wrist by more than "
+            f"{np.degrees(TURN):.0f} deg; {r.refined} of {r.sizes} sizes refined"
         )
-        for move, ha, wa, hb, wb, ra, rb in r["largest"]:  # type: ignore[attr-defined]
-            sizes = f"{1000 * ha:.1f} x {1000 * wa:.1f} -> {1000 * hb:.1f} x {1000 * wb:.1f}"
-            print(f"         {1000 * move:5.1f} mm: {sizes} mm (h x w), regions {ra} -> {rb}")
+        for move, turn, joint, sizes, ra, rb in r.largest:
+            print(f"         {1000 * move:5.1f} mm, {turn:5.1f} deg, joints up to {joint:.2f} rad:"
+                  f" {sizes} mm (h x w), regions {ra} -> {rb}")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-
 import pytest
 
 
@@ -22,10 +20,7 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     """Files in the order xdist's workers take them (``--no-loadscope-reorder``): the container
     tests first, as they are the longest file (an image build, several starts) and few tests,
     which xdist's own order (most tests first) runs last, on one worker while the other waits;
-    then the others, most tests first. Where the images are built in the background
-    (GRASP_CONTAINER_PREBUILD, scripts/test.sh) the compose test is a file of its own
-    (tests/container/test_compose.py) and goes third: the worker that waits for the image
-    takes it after the lifecycle tests, while the other worker runs the rest from the start."""
+    then the others, most tests first."""
     counts: dict[str, int] = {}
     for item in items:
         counts[item.path.as_posix()] = counts.get(item.path.as_posix(), 0) + 1
@@ -37,12 +32,3 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         return (0 if path in container else 1, -counts[path], path, order[id(item)])
 
     items.sort(key=key)
-    compose = [i for i in items if i.path.name == "test_compose.py"]
-    if compose and os.environ.get("GRASP_CONTAINER_PREBUILD"):
-        rest = [i for i in items if i.path.name != "test_compose.py"]
-        first_other = next((k for k, i in enumerate(rest) if i.path.as_posix() not in container), 0)
-        after = next(
-            (k for k in range(first_other, len(rest)) if rest[k].path != rest[first_other].path),
-            len(rest),
-        )
-        items[:] = rest[:after] + compose + rest[after:]

@@ -18,12 +18,15 @@ ready table sets are immutable and readers address them by version.
 
 from __future__ import annotations
 
+import ast
+import functools
 import importlib.util
 import os
+import re
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from sqlalchemy import Engine, create_engine, event, text
+from sqlalchemy import Engine, create_engine, event, inspect, text
 from sqlalchemy.engine import URL, make_url
 from sqlalchemy.exc import DBAPIError
 from sqlalchemy.orm import Session, sessionmaker
@@ -31,10 +34,6 @@ from sqlalchemy.orm import Session, sessionmaker
 if TYPE_CHECKING:
     from alembic.config import Config
 
-# The newest revision in migrations/versions/ (tests/store/test_migrations.py checks it against
-# Alembic's own head). A store already at it is not migrated, and Alembic is not imported: a
-# third of a second of a restart, most of it Alembic's own imports.
-HEAD_REVISION = "0005"
 
 DEFAULT_DATABASE_URL = "sqlite:///./grasp.db"
 DATABASE_URL_ENV = "GRASP_DATABASE_URL"
@@ -133,10 +132,34 @@ def alembic_config(url: str | None = None) -> Config:
     return config
 
 
+_REVISION_LINE = re.compile(r"^(down_)?revision\b[^=]*=\s*(.+)$", re.MULTILINE)
+
+
+@functools.cache
+def head_revision_from_files() -> str:
+    """The newest revision in ``migrations/versions/``, read from the files' ``revision`` and
+    ``down_revision`` lines (the one no other revision follows), without importing Alembic:
+    its imports are a large share of a restart (tests/store/test_migrations.py checks that
+    this is Alembic's own head)."""
+    revisions: set[str] = set()
+    parents: set[str] = set()
+    for path in (migrations_dir() / "versions").glob("*.py"):
+        for down, value in _REVISION_LINE.findall(path.read_text()):
+            literal = ast.literal_eval(value.strip())
+            if down:
+                parents.update([literal] if isinstance(literal, str) else literal or [])
+            else:
+                revisions.add(literal)
+    heads = revisions - parents
+    if len(heads) != 1:
+        raise RuntimeError(f"the migrations have {len(heads)} heads: {sorted(heads)}")
+    return heads.pop()
+
+
 def upgrade_to_head(url: str) -> None:
     """Create or migrate the schema at ``url`` to the newest revision (nothing to do, and no
-    Alembic, where it is at :data:`HEAD_REVISION` already)."""
-    if _stored_revisions(url) == [HEAD_REVISION]:
+    Alembic, where it is there already)."""
+    if _stored_revisions(url) == [head_revision_from_files()]:
         return
     from alembic import command
 
@@ -149,6 +172,8 @@ def _stored_revisions(url: str) -> list[str] | None:
     engine = make_engine(url)
     try:
         with engine.connect() as connection:
+            if not inspect(connection).has_table("alembic_version"):
+                return None
             rows = connection.execute(text("SELECT version_num FROM alembic_version"))
             return sorted(str(r[0]) for r in rows)
     except DBAPIError:

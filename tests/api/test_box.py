@@ -78,8 +78,8 @@ def _check_idle_fingers_clear(
     size: np.ndarray,
     box_pose: np.ndarray,
 ) -> None:
-    """The fingers that the grasp type does not use: no point of their collision boxes and no
-    fingertip sphere inside the box."""
+    """The fingers that the grasp type does not use: no point of a lattice over their collision
+    boxes (reference.box_lattice) and no fingertip sphere inside the box."""
     idle = [role for role in FINGER_ROLES if role not in answer["roles"]]
     links = {ref.urdf_fk.child(j) for role in idle for j in ref.model.finger(role).joints}
     boxes = [b for b in ref.boxes if b.link in links]

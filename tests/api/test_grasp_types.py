@@ -128,6 +128,22 @@ def test_without_a_type_the_first_type_of_the_default_order_that_takes_it_answer
     assert [item["answer"]["grasp_type"] for item in batch[:3]] == ["planar", "pinch", "pinch"]
 
 
+def test_a_box_searches_the_next_type_only_while_it_lacks_candidates(client: TestClient) -> None:
+    body = {"box": _box([0.05, 0.1, 0.06]), "support": ON_TABLE, "symmetric": "all"}
+    one = client.post("/grasp/box", json={**body, "max_candidates": 1})
+    assert one.status_code == 200, one.text
+    assert one.json()["considered"] == 24  # the planar set gave it: pinch was not searched
+    assert [c["grasp_type"] for c in one.json()["candidates"]] == ["planar"]
+    many = client.post("/grasp/box", json={**body, "max_candidates": 24}).json()
+    kinds = [c["grasp_type"] for c in many["candidates"]]
+    assert many["considered"] == 48 and kinds[0] == "planar" and "pinch" in kinds, kinds
+    assert kinds == sorted(kinds, key=["planar", "pinch"].index)  # the types in order
+    first = many["candidates"][0]
+    assert {k: first[k] for k in ("box_axes", "depth", "slide")} == {
+        k: one.json()["candidates"][0][k] for k in ("box_axes", "depth", "slide")
+    }
+
+
 def test_a_small_cube_on_a_table_is_taken_by_a_pinch_on_its_faces(client: TestClient) -> None:
     half = 0.0225
     cube = {"box": _box([2 * half] * 3), "support": ON_TABLE, "max_candidates": 3}

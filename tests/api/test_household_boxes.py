@@ -61,7 +61,7 @@ def test_a_small_box_on_a_table_is_answered_on_its_faces_above_the_table(
     candidates = r.json()["candidates"]
     assert candidates, name
     for c in candidates:
-        assert c["grasp_type"] == c["answer"]["grasp_type"] != "planar"
+        assert c["grasp_type"] == c["answer"]["grasp_type"] in {"tripod", "pinch"}
         assert c["answer"]["valid"] and c["support_clearance"] >= 0.0
         check_candidate(c, box, ON_TABLE, hand)  # on the faces, no part through the table
 

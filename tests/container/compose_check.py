@@ -11,7 +11,6 @@ Skips where no engine can run or no compose tool is installed.
 from __future__ import annotations
 
 import json
-import os
 import secrets
 import shutil
 import socket
@@ -34,10 +33,6 @@ REPO_ROOT = HERE.parents[1]
 COMPOSE_FILE = REPO_ROOT / "compose.yaml"
 READY_TIMEOUT_S = 900.0  # generous: a first start imports the shipped sets, or builds them
 DB_TIMEOUT_S = 120.0
-# The image is there before the tests start: the compose test can run on a worker of its own.
-IMAGES_READY = bool(
-    os.environ.get("GRASP_CONTAINER_PREBUILD") or os.environ.get("GRASP_CONTAINER_IMAGE")
-)
 DEFAULT_HAND = Settings.model_fields["default_hand"].default
 
 
@@ -84,13 +79,12 @@ def test_compose_two_replicas_share_one_postgres_store(
     engine: Any, image: str, postgres_image: str
 ) -> None:
     compose = _compose_command(engine)
-    postgres = postgres_image
     project = f"grasp-compose-test-{uuid.uuid4().hex[:8]}"
     ports = [_free_port(), _free_port()]
     env = {
         **engine.environ(),
         "GRASP_IMAGE": image,
-        "GRASP_POSTGRES_IMAGE": postgres,
+        "GRASP_POSTGRES_IMAGE": postgres_image,
         "GRASP_DB_PASSWORD": secrets.token_hex(8),
         "GRASP_PORT_1": str(ports[0]),
         "GRASP_PORT_2": str(ports[1]),

@@ -61,7 +61,7 @@ def image(engine: Any) -> Iterator[str]:
     if PREBUILD:
         result = _prebuilt("image")
         if "image" not in result:
-            pytest.fail(result.get("failed", "prebuild.py ended before the image was built"))
+            pytest.fail(result.get("failed", "prebuild.py built no image"))
         yield result["image"]
         return
     context = Path(os.environ.get("GRASP_CONTAINER_CONTEXT", str(REPO_ROOT)))

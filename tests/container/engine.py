@@ -119,39 +119,53 @@ def engine_from(fields: dict[str, Any]) -> Engine:
     )
 
 
+def _log_tail(folder: Path) -> str:
+    log = folder / "log"
+    return log.read_text(errors="replace")[-6000:] if log.exists() else "(no log)"
+
+
+def _running(folder: Path) -> bool:
+    """Whether the prebuild's process (scripts/test.sh writes its pid) is still there."""
+    try:
+        os.kill(int((folder / "pid").read_text()), 0)
+    except (OSError, ValueError):
+        return False
+    return True
+
+
 def prebuilt(folder: Path, needs: str, timeout: float = BUILD_TIMEOUT_S) -> dict[str, Any]:
     """The result of tests/container/prebuild.py in ``folder`` once it holds ``needs`` (or says
-    why it never will), or once the process has ended (scripts/test.sh writes ``rc`` then,
-    however it ends)."""
+    why it never will); BuildFailed, with the job's log, where the job ended without it."""
     deadline = time.monotonic() + timeout
     result = folder / "result.json"
     while True:
-        ended = (folder / "rc").exists()  # before reading: a result written before it is final
-        if result.exists():
-            loaded: dict[str, Any] = json.loads(result.read_text())
-            if ended or needs in loaded or {"failed", "unavailable"} & loaded.keys():
-                return loaded
-        elif ended:
-            log = folder / "log"
-            tail = log.read_text()[-6000:] if log.exists() else "(no log)"
-            rc = (folder / "rc").read_text().strip()
-            raise BuildFailed(f"prebuild.py exited {rc} without a result:\n{tail}")
+        # before reading: whatever is written before the job ends is final
+        ended = (folder / "rc").exists() or not _running(folder)
+        loaded: dict[str, Any] = json.loads(result.read_text()) if result.exists() else {}
+        if needs in loaded or {"failed", "unavailable"} & loaded.keys():
+            return loaded
+        if ended:
+            rc = (folder / "rc").read_text().strip() if (folder / "rc").exists() else "killed"
+            raise BuildFailed(f"prebuild.py ended ({rc}) with no {needs}:\n{_log_tail(folder)}")
         if time.monotonic() > deadline:
-            raise BuildFailed(f"no {needs} within {timeout:.0f} s ({folder})")
+            raise BuildFailed(f"no {needs} within {timeout:.0f} s:\n{_log_tail(folder)}")
         time.sleep(1.0)
 
 
 def _build(engine: Engine, build_args: list[str], *args: str) -> float:
     """``build`` with ``build_args`` and ``args``: its time in seconds, or BuildFailed."""
     start = time.monotonic()
-    proc = subprocess.run(
-        [*engine.prefix, "build", *build_args, *args],
-        env=engine.environ(),
-        capture_output=True,
-        text=True,
-        timeout=BUILD_TIMEOUT_S,
-        check=False,
-    )
+    try:
+        proc = subprocess.run(
+            [*engine.prefix, "build", *build_args, *args],
+            env=engine.environ(),
+            capture_output=True,
+            text=True,
+            timeout=BUILD_TIMEOUT_S,
+            check=False,
+        )
+    except subprocess.TimeoutExpired as exc:
+        raise BuildFailed(f"{shlex.join(args)} took over {BUILD_TIMEOUT_S} s") from exc
     if proc.returncode != 0:
         raise BuildFailed(f"{shlex.join(args)} failed:\n" + (proc.stdout + proc.stderr)[-6000:])
     return time.monotonic() - start

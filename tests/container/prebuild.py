@@ -8,9 +8,9 @@ build the images themselves (tests/container/conftest.py, GRASP_CONTAINER_PREBUI
     python tests/container/prebuild.py DIR            # build; DIR/result.json says what
     python tests/container/prebuild.py --remove DIR   # remove the images it built
 
-result.json, rewritten as each part is ready: {"engine": ...}, then with "image": its tag, then
-with "postgres": the stand-in's tag; {"unavailable": why} where no engine can run (the tests
-skip); with "failed": the build's output where a build failed (the tests fail with it).
+result.json, rewritten as each part is ready: {"engine": ..., "tags": both planned tags}, then
+with "image": its tag, then with "postgres": the stand-in's tag; {"unavailable": why} where no
+engine can run (the tests skip); with "failed": what went wrong (the tests fail with it).
 """
 
 from __future__ import annotations
@@ -43,11 +43,12 @@ def build(out: Path) -> int:
     except engine_mod.EngineUnavailable as exc:
         _write(out, {"unavailable": str(exc)})
         return 0
-    result: dict[str, object] = {"engine": dataclasses.asdict(engine)}
-    _write(out, result)
     suffix = uuid.uuid4().hex[:10]
     image = f"localhost/grasp-service-test:{suffix}"
     postgres = f"localhost/grasp-postgres-standin:{suffix}"
+    # the tags first: --remove removes them even if this process is killed mid-build
+    result: dict[str, object] = {"engine": dataclasses.asdict(engine), "tags": [image, postgres]}
+    _write(out, result)
     try:
         seconds = engine_mod.build_service_image(engine, image)
         print(f"image {image} built in {seconds:.1f} s with {engine.name}", flush=True)
@@ -56,8 +57,8 @@ def build(out: Path) -> int:
         seconds = engine_mod.build_postgres_standin(engine, postgres)
         print(f"PostgreSQL stand-in {postgres} built in {seconds:.1f} s", flush=True)
         result["postgres"] = postgres
-    except (engine_mod.BuildFailed, OSError) as exc:
-        result["failed"] = str(exc)
+    except Exception as exc:  # any failure is the tests' to report, with what it said
+        result["failed"] = f"{type(exc).__name__}: {exc}"
     _write(out, result)
     return 0
 
@@ -70,9 +71,8 @@ def remove(out: Path) -> int:
     if "engine" not in result:
         return 0
     engine = engine_mod.engine_from(result["engine"])
-    for key in ("image", "postgres"):
-        if key in result:
-            engine.run("rmi", "-f", result[key], check=False)
+    for tag in result.get("tags", []):
+        engine.run("rmi", "-f", tag, check=False)
     return 0
 
 

@@ -29,17 +29,7 @@ from typing import Any
 
 import pytest
 
-from tests.container.compose_check import IMAGES_READY, _one_set_per_type
-
-# The compose test lives in compose_check.py. Where the session builds the image itself it is
-# collected here: pytest-xdist (--dist loadfile) keeps one module on one worker, so the image is
-# built once rather than by two workers at the same time. Where the image is ready before the
-# tests (GRASP_CONTAINER_PREBUILD, GRASP_CONTAINER_IMAGE), test_compose.py collects it, so that
-# another worker runs it beside this module's tests.
-if not IMAGES_READY:
-    from tests.container.compose_check import (  # noqa: F401  (collected here)
-        test_compose_two_replicas_share_one_postgres_store,
-    )
+from tests.container.compose_check import _one_set_per_type
 
 HERE = Path(__file__).resolve().parent
 REPO_ROOT = HERE.parents[1]
@@ -377,3 +367,12 @@ def test_image_serves_read_only_unprivileged_stops_gracefully_and_keeps_store_an
         for name in names:
             engine.run("rm", "--force", name, check=False, timeout=STOP_GRACE_S + 60)
         engine.run("volume", "rm", "--force", volume, check=False)
+
+
+# The compose test lives in compose_check.py and is collected here, after this module's own
+# tests (pytest collects in definition order): pytest-xdist (--dist loadfile) keeps one module
+# on one worker, so the image is built (or waited for) once, and the PostgreSQL stand-in, which
+# only this test needs, has the lifecycle test's time to build.
+from tests.container.compose_check import (  # noqa: E402, F401  (collected here, last)
+    test_compose_two_replicas_share_one_postgres_store,
+)

@@ -18,6 +18,7 @@ from sqlalchemy.exc import IntegrityError
 from service.store import db
 from service.store.models import Base
 
+REPO_ROOT = Path(__file__).resolve().parents[2]
 TABLES = {
     "hands",
     "table_sets",
@@ -66,8 +67,8 @@ def test_migrated_schema_matches_models(url: str) -> None:
     assert differences == []
 
 
-def test_the_head_the_code_names_is_alembics(url: str) -> None:
-    assert db.head_revision() == db.HEAD_REVISION
+def test_the_head_read_from_the_files_is_alembics() -> None:
+    assert db.head_revision_from_files() == db.head_revision()
 
 
 def _upgrade_imports_alembic(url: str) -> bool:
@@ -77,7 +78,7 @@ def _upgrade_imports_alembic(url: str) -> bool:
         f"db.upgrade_to_head({url!r}); print('alembic' in sys.modules)"
     )
     out = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=REPO_ROOT
     ).stdout
     return out.strip() == "True"
 
@@ -85,7 +86,7 @@ def _upgrade_imports_alembic(url: str) -> bool:
 def test_a_store_behind_the_head_is_migrated_and_one_at_it_is_left_alone(url: str) -> None:
     command.upgrade(db.alembic_config(url), "0004")
     assert _upgrade_imports_alembic(url)  # behind: migrated by Alembic
-    assert db.current_revision(url) == db.HEAD_REVISION
+    assert db.current_revision(url) == db.head_revision()
     assert not _upgrade_imports_alembic(url)  # at the head: a query, no Alembic
 
 

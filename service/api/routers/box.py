@@ -73,15 +73,16 @@ async def grasp_box(request: Request, state: StateDep) -> Response:
     return json_response(_ranked(ranked, searched))
 
 
-def _ranked(ranked: list[tuple[GraspTable, BoxGrasp]], n_types: int) -> dict[str, Any]:
+def _ranked(ranked: list[tuple[GraspTable, BoxGrasp]], n_searched: int) -> dict[str, Any]:
     """The answer, in the schema's field order (as FastAPI's ``response_model`` wrote it):
-    the types in the order tried, each type's grasps in its own rank order."""
+    the types in the order tried, each type's grasps in its own rank order; ``n_searched``
+    types were searched."""
     first = ranked[0][0]
     return {
         "hand": first.hand,
         "table_version": first.version,
         "count": len(ranked),
-        "considered": len(FRAMES) * n_types,
+        "considered": len(FRAMES) * n_searched,
         "candidates": [
             {
                 "rank": rank,
