@@ -69,7 +69,8 @@ def _boxes(n: int, seed: int) -> list[tuple[str, Box]]:
 def shipped_tables(hand: str, scratch: str) -> dict[str, GraspTable]:
     url = f"sqlite:///{scratch}/bench.db"
     db.upgrade_to_head(url)
-    factory = db.make_session_factory(db.make_engine(url))
+    engine = db.make_engine(url)
+    factory = db.make_session_factory(engine)
     with factory.begin() as session:
         repository.sync_shipped_hands(session)
     import_shipped_sets(factory, [hand])
@@ -79,6 +80,7 @@ def shipped_tables(hand: str, scratch: str) -> dict[str, GraspTable]:
             table_set = repository.get_table_set(session, version)
             regions = repository.load_regions(session, version)
             tables[kind] = GraspTable.from_store(table_set, regions)
+    engine.dispose()  # the caller removes the scratch folder
     return tables
 
 

@@ -22,7 +22,6 @@ from tests.core import reference
 from tests.core.urdf_fk import UrdfKinematics, shipped_kinematics
 
 HAND = "allegro_right"
-MODEL = load_hand(HAND)
 TOL = 1e-6  # m
 AXIS = {"x": 0, "y": 1, "z": 2}
 
@@ -37,8 +36,12 @@ class HandRef:
     radii: np.ndarray
 
 
-@cache
 def hand_ref(hand: str = HAND) -> HandRef:
+    return _hand_ref(hand)  # one cache key per hand, however it is called
+
+
+@cache
+def _hand_ref(hand: str) -> HandRef:
     model, urdf_fk = load_hand(hand), shipped_kinematics(hand)
     return HandRef(model, urdf_fk, reference.obstacle_boxes(model, urdf_fk),
                    reference.radii(model))  # fmt: skip
@@ -149,8 +152,9 @@ def _keeps_edge_margin(c: dict[str, Any], box: dict[str, Any]) -> bool:
     box_pose = _pose(box["pose"]["position"], box["pose"]["orientation"])
     poses = _hand_in_world(answer["wrist"], answer["joints"]["name"],
                            answer["postures"]["grasp"]["position"])  # fmt: skip
-    centres = reference.tip_centres(MODEL, poses)
-    radii = hand_ref().radii
+    ref = hand_ref()
+    centres = reference.tip_centres(ref.model, poses)
+    radii = ref.radii
     in_box = (centres - box_pose[:3, 3]) @ box_pose[:3, :3]
     i, j = AXIS[c["box_axes"]["width"]], AXIS[c["box_axes"]["approach_face"][1]]
     k = 3 - i - j
@@ -396,7 +400,7 @@ def test_each_contact_is_the_fingertip_of_its_role(shared_client: TestClient) ->
     candidates = r.json()["candidates"]
     assert len(candidates) >= 2
     box_pose = _pose(box["pose"]["position"], box["pose"]["orientation"])
-    fingers = {f.role: f for f in MODEL.fingers if f.role in FINGER_ROLES}
+    fingers = {f.role: f for f in hand_ref().model.fingers if f.role in FINGER_ROLES}
     assert sorted(fingers) == sorted(FINGER_ROLES)  # every role has its finger
     for c in candidates:
         answer = c["answer"]

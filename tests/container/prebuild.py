@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import sys
 import uuid
 from pathlib import Path
@@ -54,9 +55,13 @@ def build(out: Path) -> int:
         print(f"image {image} built in {seconds:.1f} s with {engine.name}", flush=True)
         result["image"] = image
         _write(out, result)
-        seconds = engine_mod.build_postgres_standin(engine, postgres)
-        print(f"PostgreSQL stand-in {postgres} built in {seconds:.1f} s", flush=True)
-        result["postgres"] = postgres
+        given = os.environ.get("GRASP_POSTGRES_IMAGE")  # the compose test's own choice
+        if given:
+            result["postgres"] = given
+        else:
+            seconds = engine_mod.build_postgres_standin(engine, postgres)
+            print(f"PostgreSQL stand-in {postgres} built in {seconds:.1f} s", flush=True)
+            result["postgres"] = postgres
     except Exception as exc:  # any failure is the tests' to report, with what it said
         result["failed"] = f"{type(exc).__name__}: {exc}"
     _write(out, result)
